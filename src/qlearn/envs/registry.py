@@ -1,0 +1,57 @@
+"""Environments by name: ``qlearn.make("gridworld")``.
+
+Built-in finite environments register a factory here (``register``); ``make`` also accepts
+``gymnasium:ID`` (a Gymnasium env with a ``P`` table, through ``from_gymnasium``) and the names
+of gymnax environments (``CartPole-v1``, MinAtar games) for the deep agents.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from qlearn.errors import QLearnError, unknown_name
+
+
+@dataclass(frozen=True)
+class EnvEntry:
+    name: str
+    factory: Callable[..., Any]
+    description: str
+    kind: str  # "finite" or "jax" (gymnax)
+
+
+_REGISTRY: dict[str, EnvEntry] = {}
+
+
+def register(name: str, factory: Callable[..., Any], description: str, kind: str = "finite") -> None:
+    _REGISTRY[name] = EnvEntry(name, factory, description, kind)
+
+
+def _load_builtins() -> None:
+    # Importing the modules runs their register() calls.
+    from qlearn.envs import builtin  # noqa: F401
+
+
+def list_envs() -> list[EnvEntry]:
+    _load_builtins()
+    return sorted(_REGISTRY.values(), key=lambda e: (e.kind, e.name))
+
+
+def make(name: str, **kwargs: Any) -> Any:
+    """Build an environment by name; unknown names get the closest suggestion."""
+    if not isinstance(name, str):
+        raise QLearnError(f"env must be a name, an environment or a TabularMDP, got {type(name).__name__}.")
+    if name.startswith("gymnasium:"):
+        from qlearn.envs.gymnasium import make_gymnasium
+
+        return make_gymnasium(name[len("gymnasium:"):], **kwargs)
+    _load_builtins()
+    entry = _REGISTRY.get(name)
+    if entry is None:
+        raise unknown_name("env", name, _REGISTRY)
+    try:
+        return entry.factory(**kwargs)
+    except TypeError as e:
+        raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None

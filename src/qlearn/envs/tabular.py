@@ -1,0 +1,222 @@
+"""Finite MDPs as data.
+
+A :class:`TabularMDP` is a handful of arrays: transition probabilities ``P[s, a, s']``, mean
+rewards, which transitions end an episode, a start distribution, an optional time limit, an
+action mask and optional Gaussian reward noise. Every finite environment in qlearn lowers to one
+(``env.to_mdp()``); the exact solvers and the jitted tabular trainer consume nothing else.
+
+Termination is per transition (``terminates[s, a, s']``), because Gymnasium's toy-text ``P``
+tables flag termination on the transition, not the state (CliffWalking's goal still has live
+transitions). A ``terminal`` vector ``(S,)`` means "entering this state ends the episode".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import NamedTuple
+
+import numpy as np
+
+from qlearn.errors import QLearnError
+
+_ATOL = 1e-6
+
+
+class Successors(NamedTuple):
+    """Sparse transition table used by the samplers: K = the most successors of any (s, a)."""
+
+    next_state: np.ndarray  # (S, A, K) int32; padding repeats the last real successor
+    cum_prob: np.ndarray  # (S, A, K) float32, cumulative, last entry forced to 1
+    reward: np.ndarray  # (S, A, K) float32, mean reward of s, a -> next_state
+    terminates: np.ndarray  # (S, A, K) bool
+
+
+def _as_array(name: str, value, dtype) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        raise QLearnError(f"{name} must be a numeric array, got {type(value).__name__}.") from None
+    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+        raise QLearnError(f"{name} contains NaN or infinite values.")
+    return arr
+
+
+@dataclass(frozen=True, eq=False, init=False)
+class TabularMDP:
+    """A finite MDP given by arrays (see the module docstring).
+
+    Args:
+      transitions: ``(S, A, S)`` probabilities; each allowed (s, a) row sums to 1. Rows of
+        masked-out actions and of terminal states may be all zero.
+      rewards: mean rewards, ``(S, A)`` or ``(S, A, S)``.
+      terminal: ``(S,)`` bool (entering the state ends the episode) or ``(S, A, S)`` bool (that
+        transition ends the episode). Default: nothing terminates.
+      initial: ``(S,)`` start distribution (default: state 0).
+      time_limit: truncate episodes after this many steps (truncation bootstraps, termination
+        does not). ``None``: no limit.
+      action_mask: ``(S, A)`` bool, allowed actions per state (default: all).
+      reward_std: ``(S, A)`` standard deviation of Gaussian reward noise (solvers use the mean).
+      name: a label used in logs and plots.
+    """
+
+    transitions: np.ndarray
+    rewards: np.ndarray  # always (S, A, S) after construction
+    terminates: np.ndarray  # (S, A, S) bool
+    terminal: np.ndarray  # (S,) bool: states in which no decision is ever taken
+    initial: np.ndarray
+    time_limit: int | None
+    action_mask: np.ndarray
+    reward_std: np.ndarray | None
+    name: str
+
+    def __init__(
+        self,
+        transitions,
+        rewards,
+        terminal=None,
+        initial=None,
+        time_limit: int | None = None,
+        action_mask=None,
+        reward_std=None,
+        name: str = "mdp",
+    ):
+        P = _as_array("transitions", transitions, np.float64)
+        if P.ndim != 3 or P.shape[0] != P.shape[2] or P.shape[0] == 0 or P.shape[1] == 0:
+            raise QLearnError(f"transitions must have shape (S, A, S), got {P.shape}.")
+        S, A, _ = P.shape
+        if np.any(P < -_ATOL):
+            s, a, _s2 = np.argwhere(P < -_ATOL)[0]
+            raise QLearnError(f"transitions[{s}, {a}] has a negative probability.")
+        P = np.clip(P, 0.0, None)
+
+        R = _as_array("rewards", rewards, np.float64)
+        if R.shape == (S, A):
+            R = np.broadcast_to(R[:, :, None], (S, A, S)).copy()
+        elif R.shape != (S, A, S):
+            raise QLearnError(f"rewards must have shape ({S}, {A}) or ({S}, {A}, {S}), got {R.shape}.")
+
+        if action_mask is None:
+            mask = np.ones((S, A), dtype=bool)
+        else:
+            mask = np.asarray(action_mask)
+            if mask.shape != (S, A):
+                raise QLearnError(f"action_mask must have shape ({S}, {A}), got {mask.shape}.")
+            mask = mask.astype(bool)
+
+        if terminal is None:
+            term_state = np.zeros(S, dtype=bool)
+            terminates = np.zeros((S, A, S), dtype=bool)
+        else:
+            t = np.asarray(terminal)
+            if t.shape == (S,):
+                term_state = t.astype(bool)
+                terminates = np.broadcast_to(term_state[None, None, :], (S, A, S)).copy()
+            elif t.shape == (S, A, S):
+                terminates = t.astype(bool)
+                term_state = np.zeros(S, dtype=bool)
+            else:
+                raise QLearnError(f"terminal must have shape ({S},) or ({S}, {A}, {S}), got {t.shape}.")
+
+        live = ~term_state
+        for s in np.flatnonzero(live):
+            if not mask[s].any():
+                raise QLearnError(f"state {s} has no allowed action in action_mask.")
+        sums = P.sum(axis=2)
+        need = mask & live[:, None]
+        bad = need & (np.abs(sums - 1.0) > _ATOL)
+        if bad.any():
+            s, a = np.argwhere(bad)[0]
+            raise QLearnError(
+                f"transitions[{s}, {a}] sums to {sums[s, a]:.6g}; each row of an allowed action must sum to 1."
+            )
+        # Rows nobody can use (terminal states, masked actions) become self-loops so samplers
+        # never see an empty distribution.
+        empty = sums <= _ATOL
+        for s, a in np.argwhere(empty):
+            P[s, a, s] = 1.0
+        P = P / P.sum(axis=2, keepdims=True)
+
+        if initial is None:
+            init = np.zeros(S)
+            init[0] = 1.0
+        else:
+            init = _as_array("initial", initial, np.float64)
+            if init.shape != (S,):
+                raise QLearnError(f"initial must have shape ({S},), got {init.shape}.")
+            if np.any(init < 0) or abs(init.sum() - 1.0) > _ATOL:
+                raise QLearnError("initial must be a probability distribution (non-negative, summing to 1).")
+            init = init / init.sum()
+        if np.any(init[term_state] > 0):
+            raise QLearnError(f"initial puts probability on terminal state {int(np.flatnonzero(init * term_state)[0])}.")
+
+        if time_limit is not None:
+            if isinstance(time_limit, bool) or int(time_limit) != time_limit or time_limit < 1:
+                raise QLearnError(f"time_limit must be a positive integer or None, got {time_limit!r}.")
+            time_limit = int(time_limit)
+
+        std = None
+        if reward_std is not None:
+            std = _as_array("reward_std", reward_std, np.float64)
+            if std.shape != (S, A):
+                raise QLearnError(f"reward_std must have shape ({S}, {A}), got {std.shape}.")
+            if np.any(std < 0):
+                raise QLearnError("reward_std must be non-negative.")
+
+        for field, value in dict(
+            transitions=P, rewards=R, terminates=terminates, terminal=term_state, initial=init,
+            time_limit=time_limit, action_mask=mask, reward_std=std, name=str(name),
+        ).items():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(self, field, value)
+
+    @property
+    def num_states(self) -> int:
+        return self.transitions.shape[0]
+
+    @property
+    def num_actions(self) -> int:
+        return self.transitions.shape[1]
+
+    @cached_property
+    def mean_rewards(self) -> np.ndarray:
+        """Expected one-step reward r(s, a) = sum_s' P(s'|s,a) R(s,a,s')."""
+        return (self.transitions * self.rewards).sum(axis=2)
+
+    @cached_property
+    def continue_prob(self) -> np.ndarray:
+        """P(s'|s,a) * (1 - terminates): the mass that keeps the episode going, (S, A, S)."""
+        return self.transitions * (~self.terminates)
+
+    @cached_property
+    def successors(self) -> Successors:
+        """A padded sparse view of the transition table for O(K) sampling."""
+        P = self.transitions
+        S, A, _ = P.shape
+        nz = P > 0
+        K = max(1, int(nz.sum(axis=2).max()))
+        nxt = np.zeros((S, A, K), np.int32)
+        cum = np.ones((S, A, K), np.float32)
+        rew = np.zeros((S, A, K), np.float32)
+        ter = np.zeros((S, A, K), bool)
+        for s in range(S):
+            for a in range(A):
+                idx = np.flatnonzero(nz[s, a])
+                n = len(idx)
+                c = np.cumsum(P[s, a, idx])
+                c[-1] = 1.0
+                nxt[s, a, :n], nxt[s, a, n:] = idx, idx[-1]
+                cum[s, a, :n] = c
+                rew[s, a, :n], rew[s, a, n:] = self.rewards[s, a, idx], self.rewards[s, a, idx[-1]]
+                ter[s, a, :n], ter[s, a, n:] = self.terminates[s, a, idx], self.terminates[s, a, idx[-1]]
+        return Successors(nxt, cum, rew, ter)
+
+    def to_mdp(self) -> TabularMDP:
+        return self
+
+    def __repr__(self) -> str:
+        return (
+            f"TabularMDP(name={self.name!r}, states={self.num_states}, actions={self.num_actions}, "
+            f"time_limit={self.time_limit})"
+        )
