@@ -1,0 +1,139 @@
+"""The built-in finite environments, registered by name (``qlearn.make(name, **kwargs)``).
+
+Every factory returns a :class:`~qlearn.envs.finite.FiniteEnv` whose ``spec`` is
+``{"name": <registered name>, "kwargs": <the arguments given>}``, so ``make(**spec)`` rebuilds it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from qlearn.envs.classic import MaximizationBias, RiverSwim
+from qlearn.envs.grid import GridWorld
+from qlearn.envs.registry import register
+from qlearn.envs.taxi import Taxi
+
+# Gymnasium's FrozenLake maps (gymnasium/envs/toy_text/frozen_lake.py, MAPS).
+FROZENLAKE_MAPS = {
+    "4x4": ["SFFF", "FHFH", "FFFH", "HFFG"],
+    "8x8": [
+        "SFFFFFFF",
+        "FFFFFFFF",
+        "FFFHFFFF",
+        "FFFFFHFF",
+        "FFFHFFFF",
+        "FHHFFFHF",
+        "FHFFHFHF",
+        "FFFHFFFG",
+    ],
+}
+
+
+def _with_spec(env, name: str, kwargs: dict[str, Any]):
+    env._spec = {"name": name, "kwargs": dict(kwargs)}
+    return env
+
+
+def introduction_gridworld(**kwargs: Any) -> GridWorld:
+    """The introduction's 4x4 GridWorld; every GridWorld argument can be overridden."""
+    return GridWorld(**kwargs)
+
+
+def frozenlake_from_map(desc: list[str], slippery: bool = True, time_limit: int | None = None,
+                        name: str = "frozenlake") -> GridWorld:
+    """A FrozenLake map (S start, F frozen, H hole, G goal) with Gymnasium's dynamics: reward 1
+    on reaching G, holes end the episode with 0, slippery = intended or either perpendicular
+    direction with probability 1/3 each."""
+    cells = [(r, c) for r, row in enumerate(desc) for c, ch in enumerate(row)]
+    grid = [[1 if ch == "G" else 0 for ch in row] for row in desc]
+    start = next(rc for rc in cells if desc[rc[0]][rc[1]] == "S")
+    goals = [rc for rc in cells if desc[rc[0]][rc[1]] == "G"]
+    holes = [rc for rc in cells if desc[rc[0]][rc[1]] == "H"]
+    return GridWorld(grid, start=start, goals=goals, terminals=holes, slippery=bool(slippery),
+                     time_limit=time_limit, name=name)
+
+
+def frozenlake_4x4(slippery: bool = True, time_limit: int | None = 100) -> GridWorld:
+    env = frozenlake_from_map(FROZENLAKE_MAPS["4x4"], slippery, time_limit, name="frozenlake-4x4")
+    return _with_spec(env, "frozenlake-4x4", {"slippery": slippery, "time_limit": time_limit})
+
+
+def frozenlake_8x8(slippery: bool = True, time_limit: int | None = 200) -> GridWorld:
+    env = frozenlake_from_map(FROZENLAKE_MAPS["8x8"], slippery, time_limit, name="frozenlake-8x8")
+    return _with_spec(env, "frozenlake-8x8", {"slippery": slippery, "time_limit": time_limit})
+
+
+def cliffwalking(time_limit: int | None = None) -> GridWorld:
+    """Sutton & Barto Ex. 6.6 / Gymnasium CliffWalking: 4x12, start (3,0), goal (3,11), the
+    cliff (3,1)-(3,10) gives -100 and sends the agent back to the start, -1 per other step."""
+    env = GridWorld(
+        [[0] * 12 for _ in range(4)], start=(3, 0), goals=[(3, 11)], cliffs=[(3, c) for c in range(1, 11)],
+        step_reward=-1, cliff_reward=-100, time_limit=time_limit, name="cliffwalking",
+    )
+    return _with_spec(env, "cliffwalking", {"time_limit": time_limit})
+
+
+WINDY_WIND = [0, 0, 0, 1, 1, 1, 2, 2, 1, 0]
+
+
+def windy_gridworld(king_moves: bool = False, time_limit: int | None = None) -> GridWorld:
+    """Sutton & Barto Ex. 6.5 (and 6.9 with king's moves): 7x10, start (3,0), goal (3,7), wind
+    ``0 0 0 1 1 1 2 2 1 0`` pushing up, -1 per step."""
+    env = GridWorld(
+        [[0] * 10 for _ in range(7)], start=(3, 0), goals=[(3, 7)], wind=WINDY_WIND, step_reward=-1,
+        king_moves=king_moves, time_limit=time_limit, name="windy-gridworld",
+    )
+    return _with_spec(env, "windy-gridworld", {"king_moves": king_moves, "time_limit": time_limit})
+
+
+def sutton_barto_3_5(time_limit: int | None = None) -> GridWorld:
+    """Sutton & Barto Ex. 3.5 / 3.8 (Fig. 3.2): 5x5, every action in A=(0,1) gives +10 and
+    moves to A'=(4,1), in B=(0,3) +5 to B'=(2,3); moving off the grid gives -1 and the agent
+    stays; other moves 0. A continuing task (no terminal); starts uniform over all cells."""
+    env = GridWorld(
+        [[0] * 5 for _ in range(5)], start=[(r, c) for r in range(5) for c in range(5)],
+        goals=[], jumps={(0, 1): ((4, 1), 10.0), (0, 3): ((2, 3), 5.0)}, edge_reward=-1.0,
+        continuing=True, time_limit=time_limit, name="sutton-barto-3.5",
+    )
+    return _with_spec(env, "sutton-barto-3.5", {"time_limit": time_limit})
+
+
+def sutton_barto_4_1(time_limit: int | None = None) -> GridWorld:
+    """Sutton & Barto Ex. 4.1 (Fig. 4.1): 4x4, the corners (0,0) and (3,3) are terminal,
+    -1 per step (off-grid moves leave the state unchanged); starts uniform over the 14
+    non-terminal cells."""
+    corners = [(0, 0), (3, 3)]
+    env = GridWorld(
+        [[0] * 4 for _ in range(4)], start=[(r, c) for r in range(4) for c in range(4) if (r, c) not in corners],
+        goals=corners, step_reward=-1, time_limit=time_limit, name="sutton-barto-4.1",
+    )
+    return _with_spec(env, "sutton-barto-4.1", {"time_limit": time_limit})
+
+
+def taxi(time_limit: int | None = 200) -> Taxi:
+    return Taxi(time_limit=time_limit)
+
+
+def maximization_bias(n_actions: int = 10, b_mean: float = -0.1, b_std: float = 1.0) -> MaximizationBias:
+    env = MaximizationBias(n_actions=n_actions, b_mean=b_mean, b_std=b_std)
+    return _with_spec(env, "maximization-bias", {"n_actions": n_actions, "b_mean": b_mean, "b_std": b_std})
+
+
+def riverswim(n_states: int = 6, small_reward: float = 5.0, large_reward: float = 10000.0,
+              time_limit: int | None = None) -> RiverSwim:
+    env = RiverSwim(n_states, small_reward, large_reward, time_limit)
+    return _with_spec(env, "riverswim", {"n_states": n_states, "small_reward": small_reward,
+                                         "large_reward": large_reward, "time_limit": time_limit})
+
+
+register("gridworld", introduction_gridworld,
+         "The introduction's 4x4 GridWorld (goal +1 at (0,3), -1 at (1,1)); takes any GridWorld argument.")
+register("frozenlake-4x4", frozenlake_4x4, "Gymnasium FrozenLake 4x4, slippery by default, 100-step limit.")
+register("frozenlake-8x8", frozenlake_8x8, "Gymnasium FrozenLake 8x8, slippery by default, 200-step limit.")
+register("cliffwalking", cliffwalking, "Cliff walking 4x12 (Sutton & Barto Ex. 6.6, Gymnasium CliffWalking).")
+register("windy-gridworld", windy_gridworld, "Windy gridworld 7x10 (Sutton & Barto Ex. 6.5); king_moves option.")
+register("taxi", taxi, "Gymnasium Taxi: 500 states, 6 actions, 200-step limit (Dietterich 2000).")
+register("maximization-bias", maximization_bias, "Sutton & Barto Ex. 6.7 maximization-bias MDP (A, B, terminal).")
+register("riverswim", riverswim, "RiverSwim, six states (Strehl & Littman 2008); a hard-exploration chain.")
+register("sutton-barto-3.5", sutton_barto_3_5, "Sutton & Barto Ex. 3.5 5x5 gridworld with A/B jumps; continuing.")
+register("sutton-barto-4.1", sutton_barto_4_1, "Sutton & Barto Ex. 4.1 4x4 gridworld, terminal corners, -1 per step.")
