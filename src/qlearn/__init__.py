@@ -1,10 +1,68 @@
-"""qlearn: the Q-learning family done right, fast, and checked against the truth."""
+"""qlearn: the Q-learning family done right, fast, and checked against the truth.
+
+>>> import qlearn as ql
+>>> env = ql.make("gridworld")
+>>> run = ql.train(env, algo="q-learning", episodes=1000, seeds=16, alpha=0.1, gamma=0.9, epsilon=0.1)
+>>> run.greedy_policy()          # (16, 16) actions
+>>> ql.solve(env, gamma=0.9).q   # exact Q* by value iteration
+"""
 
 from __future__ import annotations
 
+from qlearn.core import schedules
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError
+from qlearn.train.api import evaluate, load, train
 
 __version__ = "0.1.0"
 
-__all__ = ["QLearnError", "TabularMDP", "__version__"]
+
+def make(name: str, **kwargs):
+    """Build a registered environment by name (``qlearn list`` shows them)."""
+    from qlearn.envs.registry import make as _make
+
+    return _make(name, **kwargs)
+
+
+def solve(env, gamma: float = 0.99, **kwargs):
+    """Exact Q*, V* and an optimal policy by value iteration (``qlearn.planning.solve``)."""
+    from qlearn.planning import solve as _solve
+
+    return _solve(env, gamma=gamma, **kwargs)
+
+
+def evaluate_policy(env, policy, gamma: float = 1.0, **kwargs):
+    """Exact expected return of ``policy`` from the start distribution."""
+    from qlearn.planning import evaluate_policy as _evaluate_policy
+
+    return _evaluate_policy(env, policy, gamma=gamma, **kwargs)
+
+
+def from_gymnasium(env):
+    """A finite qlearn env from a Gymnasium env with a ``P`` table (FrozenLake, Taxi, ...)."""
+    from qlearn.envs.gymnasium import from_gymnasium as _from_gymnasium
+
+    return _from_gymnasium(env)
+
+
+def __getattr__(name: str):
+    if name == "envs":
+        import qlearn.envs as envs
+
+        return envs
+    raise AttributeError(f"module 'qlearn' has no attribute {name!r}")
+
+
+__all__ = [
+    "QLearnError",
+    "TabularMDP",
+    "__version__",
+    "evaluate",
+    "evaluate_policy",
+    "from_gymnasium",
+    "load",
+    "make",
+    "schedules",
+    "solve",
+    "train",
+]

@@ -1,0 +1,50 @@
+"""Q-networks for the deep agents (Flax linen).
+
+One module covers every variant: an MLP torso (optionally with LayerNorm, as PQN uses) or a
+small conv torso for image observations (MinAtar, as in Young & Tian 2019: one 3×3 conv with
+16 channels), then a plain, dueling (Wang et al. 2016) or distributional (C51, Bellemare et
+al. 2017) head. The output is ``(..., num_actions)`` Q-values, or ``(..., num_actions,
+num_atoms)`` logits for C51.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax.numpy as jnp
+
+from qlearn.core.losses import dueling_aggregate
+
+
+class QNetwork(nn.Module):
+    num_actions: int
+    net_arch: Sequence[int] = (64, 64)
+    dueling: bool = False
+    num_atoms: int = 1  # > 1: C51 logits per action
+    layer_norm: bool = False
+    conv: bool = False  # a 3x3x16 conv torso for (H, W, C) observations
+    obs_ndim: int = 1  # trailing observation dims; leading dims are batch dims
+
+    @nn.compact
+    def __call__(self, obs: jnp.ndarray) -> jnp.ndarray:
+        x = obs.astype(jnp.float32)
+        batch = x.shape[: x.ndim - self.obs_ndim]
+        if self.conv:
+            x = nn.relu(nn.Conv(16, (3, 3), padding="VALID")(x))  # (..., H-2, W-2, 16)
+        x = x.reshape(batch + (-1,))
+        for width in self.net_arch:
+            x = nn.Dense(width)(x)
+            if self.layer_norm:
+                x = nn.LayerNorm()(x)
+            x = nn.relu(x)
+        out = self.num_actions * self.num_atoms
+        if self.dueling:
+            adv = nn.Dense(out)(x).reshape(x.shape[:-1] + (self.num_actions, self.num_atoms))
+            val = nn.Dense(self.num_atoms)(x).reshape(x.shape[:-1] + (1, self.num_atoms))
+            # aggregate over the action axis (moved to front for dueling_aggregate)
+            q = dueling_aggregate(jnp.moveaxis(val, -2, 0), jnp.moveaxis(adv, -2, 0))
+            q = jnp.moveaxis(q, 0, -2)
+        else:
+            q = nn.Dense(out)(x).reshape(x.shape[:-1] + (self.num_actions, self.num_atoms))
+        return q[..., 0] if self.num_atoms == 1 else q

@@ -1,0 +1,107 @@
+"""The result of a tabular training run: tables, per-episode statistics, and what to do next."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from qlearn.envs.tabular import TabularMDP
+from qlearn.errors import QLearnError, check_range
+
+
+@dataclass
+class Run:
+    """What ``qlearn.train`` returns for a tabular learner.
+
+    Attributes:
+      q: (seeds, S, A) — the table the agent acts on ((Q₁+Q₂)/2 for Double Q;
+        (seeds, H, S, A) for UCB-Q).
+      episode_returns / episode_lengths: (seeds, E), padded with NaN / -1 where a seed
+        completed fewer than E episodes (``num_episodes`` per seed).
+      metrics: one dict per jitted chunk (step, episodes, mean_return, steps_per_second, ...).
+      transitions: with ``record_transitions=True``, (seeds, T) arrays ``obs, action, reward,
+        next_obs, terminated, truncated, episode`` (+ ``valid`` under an episode budget).
+    """
+
+    algo: str
+    config: dict[str, Any]
+    env: Any
+    mdp: TabularMDP
+    seeds: int
+    seed: int
+    q: np.ndarray
+    episode_returns: np.ndarray
+    episode_lengths: np.ndarray
+    num_episodes: np.ndarray
+    metrics: list[dict[str, Any]]
+    transitions: dict[str, np.ndarray] | None
+    wall_seconds: float
+    steps: int
+    budget: dict[str, int | None]
+    trainer: Any = field(default=None, repr=False)
+
+    kind = "tabular"
+
+    def greedy_policy(self) -> np.ndarray:
+        """(seeds, S) greedy actions (lowest index among ties; masked actions never chosen)."""
+        mask = self.mdp.action_mask
+        q = np.where(mask, self.q, -np.inf) if self.q.ndim == 3 else np.where(mask[None], self.q, -np.inf)
+        return np.argmax(q, axis=-1)
+
+    def values(self) -> np.ndarray:
+        """max_a Q(s, a) per seed, (seeds, S) (non-terminal states)."""
+        q = np.where(self.mdp.action_mask, self.q, -np.inf) if self.q.ndim == 3 else self.q
+        v = np.max(q, axis=-1)
+        return np.where(np.isfinite(v), v, 0.0)
+
+    def evaluate(self, episodes: int | None = None, *, exact: bool = False, gamma: float | None = None,
+                 seed: int = 0) -> np.ndarray:
+        """Value of each seed's greedy policy from the start distribution, (seeds,).
+
+        ``exact=True`` uses exact policy evaluation on the MDP (discount ``gamma``, default the
+        run's, over the env's time limit if it has one); otherwise the mean undiscounted return
+        of ``episodes`` (default 100) Monte Carlo episodes, each cut at the time limit or 10,000
+        steps.
+        """
+        from qlearn.planning import evaluate_policy
+
+        policies = self.greedy_policy()
+        if exact:
+            g = self.config["gamma"] if gamma is None else gamma
+            return np.array([evaluate_policy(self.mdp, p, gamma=g) for p in policies])
+        n = 100 if episodes is None else int(check_range("episodes", episodes, 1, None, integer=True))
+        rng = np.random.default_rng(seed)
+        return np.array([simulate_policy(self.mdp, p, n, rng).mean() for p in policies])
+
+    def save(self, directory) -> None:
+        """Write the run (its full trainer state) to ``directory``; ``qlearn.load`` reads it."""
+        if self.trainer is None:
+            raise QLearnError("this Run has no trainer state to save.")
+        self.trainer.checkpoint(directory)
+
+
+def simulate_policy(mdp: TabularMDP, policy: np.ndarray, episodes: int, rng: np.random.Generator,
+                    max_steps: int = 10_000) -> np.ndarray:
+    """Undiscounted returns of ``episodes`` episodes of a deterministic policy ((S,) or (H, S))."""
+    succ = mdp.successors
+    limit = mdp.time_limit or max_steps
+    if policy.ndim == 2:
+        limit = min(limit, policy.shape[0])
+    s = rng.choice(mdp.num_states, size=episodes, p=mdp.initial)
+    returns = np.zeros(episodes)
+    alive = np.ones(episodes, bool)
+    for t in range(limit):
+        if not alive.any():
+            break
+        a = policy[t, s] if policy.ndim == 2 else policy[s]
+        cum = succ.cum_prob[s, a]
+        j = np.minimum((cum <= rng.random(episodes)[:, None]).sum(axis=1), cum.shape[1] - 1)
+        r = succ.reward[s, a, j].astype(np.float64)
+        if mdp.reward_std is not None:
+            r = r + mdp.reward_std[s, a] * rng.standard_normal(episodes)
+        returns += np.where(alive, r, 0.0)
+        alive &= ~succ.terminates[s, a, j]
+        s = succ.next_state[s, a, j]
+    return returns

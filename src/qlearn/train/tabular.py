@@ -1,0 +1,620 @@
+"""The jitted tabular engine: every tabular learner, any TabularMDP, many seeds in one program.
+
+One ``lax.scan`` runs a chunk of env steps for all seeds at once. The seed axis is batched by
+hand (flat tables indexed by seed·S + s) rather than with ``vmap``, because vmap's batched
+scatter is slow on the CPU (ARCHITECTURE.md). Randomness is drawn per chunk, one block of
+uniforms per seed from ``fold_in(fold_in(PRNGKey(seed), k), chunk)``, so
+
+- the same ``seed`` gives bit-identical tables;
+- seed k of a K-seed run is the same run as seed k of any other number of seeds;
+- a run checkpointed between chunks and restored continues bit-identically.
+
+Per step and seed: act on the current state with the exploration rule (one uniform), sample the
+transition (one uniform, skipped for deterministic MDPs), update the learner, and on
+termination or truncation reset from the start distribution (one uniform, skipped for a single
+start state). Terminated transitions do not bootstrap; truncated ones (the time limit) do.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qlearn.agents.registry import get_algo
+from qlearn.agents.tabular import double_q, expected_sarsa, q_learning, sarsa, ucb_q
+from qlearn.agents.tabular.base import (
+    Batch,
+    TabularConfig,
+    alpha_value,
+    gather_rows,
+    gather_sa,
+    make_config,
+    scatter_add,
+)
+from qlearn.core import exploration as ex
+from qlearn.core import schedules
+from qlearn.envs.tabular import TabularMDP
+from qlearn.errors import QLearnError, check_range
+
+_MODULES = {
+    "q-learning": q_learning,
+    "double-q": double_q,
+    "sarsa": sarsa,
+    "expected-sarsa": expected_sarsa,
+    "ucb-q": ucb_q,
+}
+
+DEFAULT_CHUNK = 10_000
+FORMAT_VERSION = 1
+
+
+class EngineState(NamedTuple):
+    tables: dict  # "q" (K·S or K·H·S, A) float32, "n" visit counts int32, "q2"/"n1" for double-q
+    s: jax.Array  # (K,) current state
+    t: jax.Array  # (K,) steps into the current episode
+    pending: jax.Array  # (K,) Sarsa's already-chosen next action, -1 when none
+    ep_return: jax.Array  # (K,) undiscounted return of the current episode so far
+    ep_count: jax.Array  # (K,) completed episodes
+    steps: jax.Array  # (K,) env steps taken within the budget
+
+
+def resolve_env(env: Any) -> tuple[Any, TabularMDP]:
+    """Accept a registered name, an env with ``to_mdp()``, or a TabularMDP."""
+    if isinstance(env, str):
+        from qlearn.envs.registry import make
+
+        env = make(env)
+    if isinstance(env, TabularMDP):
+        return env, env
+    to_mdp = getattr(env, "to_mdp", None)
+    if to_mdp is None:
+        raise QLearnError(
+            f"tabular algorithms need a finite environment (a TabularMDP or an env with to_mdp()), "
+            f"got {type(env).__name__}."
+        )
+    return env, to_mdp()
+
+
+def _positive_int(name: str, value: Any) -> int:
+    return int(check_range(name, value, 1, None, integer=True))
+
+
+@dataclass(frozen=True)
+class _Static:
+    """Everything the compiled chunk depends on besides its array inputs."""
+
+    algo: str
+    K: int
+    S: int
+    A: int
+    H: int  # per-step tables (UCB-Q) or 1
+    limit: int  # truncation length, 0 = none
+    steps_budget: int  # 0 when the budget is episodes
+    episodes_budget: int  # 0 when the budget is steps
+    stochastic: bool
+    random_start: bool
+    noisy: bool
+    full_mask: bool
+    record: bool
+    n_u: int
+
+
+class TabularTrainer:
+    """Train a tabular learner chunk by chunk (see the module docstring).
+
+    ``run_chunk()`` advances every seed by one chunk of env steps; ``done`` says whether the
+    budget is spent; ``result()`` builds the :class:`~qlearn.train.run.Run`;
+    ``checkpoint(dir)`` / ``TabularTrainer.restore(dir)`` save and resume exactly.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        algo: str = "q-learning",
+        *,
+        steps: int | None = None,
+        episodes: int | None = None,
+        seeds: int = 1,
+        seed: int = 0,
+        record_transitions: bool = False,
+        chunk_size: int | None = None,
+        max_steps: int | None = None,
+        **hyperparameters: Any,
+    ):
+        entry = get_algo(algo)
+        if entry.kind != "tabular":
+            raise QLearnError(f"algorithm '{algo}' is not tabular; use qlearn.train for it.")
+        self.algo = algo
+        self.config: TabularConfig = make_config(entry.config_cls, hyperparameters)
+        self.env, self.mdp = resolve_env(env)
+        if (steps is None) == (episodes is None):
+            raise QLearnError("give exactly one budget: steps=N or episodes=N.")
+        self.steps_budget = _positive_int("steps", steps) if steps is not None else 0
+        self.episodes_budget = _positive_int("episodes", episodes) if episodes is not None else 0
+        self.seeds = _positive_int("seeds", seeds)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**31:
+            raise QLearnError(f"seed must be an integer in [0, 2^31), got {seed!r}.")
+        self.seed = int(seed)
+        self.record = bool(record_transitions)
+        default_chunk = DEFAULT_CHUNK if not self.steps_budget else min(DEFAULT_CHUNK, self.steps_budget)
+        self.chunk_size = _positive_int("chunk_size", chunk_size) if chunk_size is not None else default_chunk
+        if self.episodes_budget:
+            self.max_steps = (
+                _positive_int("max_steps", max_steps) if max_steps is not None else 100_000 * self.episodes_budget
+            )
+        else:
+            self.max_steps = self.steps_budget
+
+        mdp = self.mdp
+        S, A = mdp.num_states, mdp.num_actions
+        H = 1
+        limit = mdp.time_limit or 0
+        if algo == "ucb-q":
+            H = ucb_q.resolve_horizon(self.config, mdp.time_limit)
+            limit = H if not limit else min(limit, H)
+        self.horizon = H if algo == "ucb-q" else None
+        succ = mdp.successors
+        n_u = 1 + 1 + 1 + (1 if algo == "double-q" else 0) + (1 if algo == "sarsa" else 0)
+        self.static = _Static(
+            algo=algo, K=self.seeds, S=S, A=A, H=H, limit=limit,
+            steps_budget=self.steps_budget, episodes_budget=self.episodes_budget,
+            stochastic=succ.next_state.shape[2] > 1,
+            random_start=int(np.count_nonzero(mdp.initial)) > 1,
+            noisy=mdp.reward_std is not None and bool(np.any(mdp.reward_std > 0)),
+            full_mask=bool(mdp.action_mask.all()), record=self.record, n_u=n_u,
+        )
+        self._consts = self._make_consts()
+        self.state = self._init_state()
+        self.chunk_index = 0
+        self.step = 0  # env steps per seed so far (chunk-aligned; seeds past an episode budget idle)
+        self.wall_seconds = 0.0
+        self.metrics: list[dict[str, Any]] = []
+        self._episodes: list[list[np.ndarray]] = [[] for _ in range(3)]  # seed, return, length per chunk
+        self._transitions: list[dict[str, np.ndarray]] = []
+        self._compiled: dict[int, Any] = {}
+
+    # ------------------------------------------------------------------ setup
+    def _make_consts(self) -> dict[str, jax.Array]:
+        mdp, st = self.mdp, self.static
+        succ = mdp.successors
+        Ks = succ.next_state.shape[2]
+        c = {
+            "next": jnp.asarray(succ.next_state.reshape(st.S * st.A, Ks)),
+            "cum": jnp.asarray(succ.cum_prob.reshape(st.S * st.A, Ks)),
+            "rew": jnp.asarray(succ.reward.reshape(st.S * st.A, Ks)),
+            "term": jnp.asarray(succ.terminates.reshape(st.S * st.A, Ks)),
+            "mask": jnp.asarray(mdp.action_mask),
+            "init_cdf": jnp.asarray(np.cumsum(mdp.initial).astype(np.float32)),
+        }
+        if st.noisy:
+            c["std"] = jnp.asarray(mdp.reward_std.reshape(-1).astype(np.float32))
+        return c
+
+    def _start_state(self) -> int:
+        return int(np.argmax(self._host_init_cdf() > 0))
+
+    def _host_init_cdf(self) -> np.ndarray:
+        return np.cumsum(self.mdp.initial)
+
+    def _init_state(self) -> EngineState:
+        st = self.static
+        rows = st.K * st.H * st.S
+        q0 = float(self.config.q_init)
+        if self.algo == "ucb-q":
+            q0 = float(self.config.value_bound if self.config.value_bound is not None else st.H)
+        tables = {"q": jnp.full((rows, st.A), q0, jnp.float32), "n": jnp.zeros((rows, st.A), jnp.int32)}
+        if self.algo == "double-q":
+            tables["q2"] = jnp.full((rows, st.A), q0, jnp.float32)
+            tables["n1"] = jnp.zeros((rows, st.A), jnp.int32)
+        # First start states: drawn like every later reset, from a dedicated key per seed.
+        keys = self._seed_keys()
+        u0 = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 2**31 - 1), ()))(keys)
+        s0 = jnp.searchsorted(self._consts["init_cdf"], u0, side="right").astype(jnp.int32)
+        s0 = jnp.minimum(s0, st.S - 1)
+        def z():
+            return jnp.zeros(st.K, jnp.int32)
+
+        return EngineState(tables, s0, z(), z() - 1, jnp.zeros(st.K, jnp.float32), z(), z())
+
+    def _seed_keys(self) -> jax.Array:
+        base = jax.random.PRNGKey(self.seed)
+        return jax.vmap(lambda k: jax.random.fold_in(base, k))(jnp.arange(self.seeds))
+
+    # ------------------------------------------------------------------ the compiled chunk
+    def _build_chunk(self, length: int):
+        st = self.static
+        cfg = self.config
+        consts = self._consts
+        mod = _MODULES[st.algo]
+        K, S, A, H = st.K, st.S, st.A, st.H
+        gamma = jnp.float32(cfg.gamma)
+        seed_rows = jnp.arange(K, dtype=jnp.int32) * (H * S)
+        steps_mode = st.steps_budget > 0
+        total = float(st.steps_budget if steps_mode else st.episodes_budget)
+        mask_all = consts["mask"]
+        if st.algo == "ucb-q":
+            T = st.steps_budget if steps_mode else st.episodes_budget * H
+            iota = math.log(S * A * max(T, 1) / cfg.p)
+            value_bound = float(cfg.value_bound if cfg.value_bound is not None else H)
+
+        def rows_of(s, t):
+            if H == 1:
+                return seed_rows + s
+            return seed_rows + jnp.minimum(t, H - 1) * S + s
+
+        def mask_of(s):
+            if st.full_mask:
+                return jnp.ones((K, A), bool)
+            return jnp.take(mask_all, s, axis=0)
+
+        def policy_probs(tables, rows, mask, time):
+            q_row = mod.acting_values(tables, rows)
+            if cfg.exploration == "epsilon-greedy":
+                return ex.epsilon_greedy_probs(q_row, mask, cfg.epsilon.value(time, total))
+            if cfg.exploration == "softmax":
+                return ex.softmax_probs(q_row, mask, cfg.temperature.value(time, total))
+            return ex.ucb_probs(q_row, mask, gather_rows(tables["n"], rows), cfg.c)
+
+        def body(carry: EngineState, x):
+            u, i, noise = x
+            tables = carry.tables
+            time = (i if steps_mode else carry.ep_count).astype(jnp.float32)
+            if st.episodes_budget:
+                live = carry.ep_count < st.episodes_budget
+            else:
+                live = jnp.ones((K,), bool)
+            active = live.astype(jnp.float32)
+
+            s, t = carry.s, carry.t
+            rows = rows_of(s, t)
+            mask = mask_of(s)
+            a = ex.sample_from_probs(policy_probs(tables, rows, mask, time), u[:, 0])
+            if st.algo == "sarsa":
+                a = jnp.where(carry.pending >= 0, carry.pending, a)
+
+            # Environment: sample s' from the sparse successor table.
+            sa = s * A + a
+            if st.stochastic:
+                cum = jnp.take(consts["cum"], sa, axis=0)
+                j = jnp.minimum(jnp.sum((cum <= u[:, 1:2]).astype(jnp.int32), axis=1), cum.shape[1] - 1)
+                flat = sa * cum.shape[1] + j
+                s2 = jnp.take(consts["next"].reshape(-1), flat)
+                r = jnp.take(consts["rew"].reshape(-1), flat)
+                term = jnp.take(consts["term"].reshape(-1), flat)
+            else:
+                s2 = jnp.take(consts["next"][:, 0], sa)
+                r = jnp.take(consts["rew"][:, 0], sa)
+                term = jnp.take(consts["term"][:, 0], sa)
+            if st.noisy:
+                r = r + jnp.take(consts["std"], sa) * noise
+            t2 = t + 1
+            trunc = (~term) & (t2 >= st.limit) if st.limit else jnp.zeros((K,), bool)
+            done = term | trunc
+            discount = gamma * (1.0 - term.astype(jnp.float32))
+            next_rows = rows_of(s2, t2)
+            next_mask = mask_of(s2)
+
+            next_probs = next_action = coin = None
+            if st.algo in ("expected-sarsa", "sarsa"):
+                next_probs = policy_probs(tables, next_rows, next_mask, time)
+            if st.algo == "sarsa":
+                next_action = ex.sample_from_probs(next_probs, u[:, 3])
+            if st.algo == "double-q":
+                coin = u[:, 3]
+
+            counts = scatter_add(tables["n"], rows, a, live.astype(jnp.int32))
+            tables = {**tables, "n": counts}
+            batch = Batch(rows, a, r, discount, next_rows, next_mask, next_probs, next_action, coin, active)
+            if st.algo == "double-q":
+                first = coin < 0.5
+                n1 = scatter_add(tables["n1"], rows, a, (live & first).astype(jnp.int32))
+                tables = {**tables, "n1": n1}
+                n1_after = gather_sa(n1, rows, a)
+                n2_after = gather_sa(counts, rows, a) - n1_after
+                tables = mod.update(tables, batch, alpha_value(cfg, n1_after, time, total),
+                                    alpha_value(cfg, n2_after, time, total))
+            elif st.algo == "ucb-q":
+                tables = mod.update(tables, batch, horizon=H, c=float(cfg.c), iota=iota, gamma=float(cfg.gamma),
+                                    value_bound=value_bound, next_is_last=t2 >= H)
+            else:
+                n_after = gather_sa(counts, rows, a)
+                tables = mod.update(tables, batch, alpha_value(cfg, n_after, time, total))
+
+            ep_ret = carry.ep_return + r
+            if st.random_start:
+                s0 = jnp.minimum(jnp.searchsorted(consts["init_cdf"], u[:, 2], side="right"), S - 1).astype(jnp.int32)
+            else:
+                s0 = jnp.full((K,), self._start_state(), jnp.int32)
+            new = EngineState(
+                tables,
+                jnp.where(done, s0, s2),
+                jnp.where(done, 0, t2),
+                jnp.where(done, -1, next_action) if next_action is not None else carry.pending,
+                jnp.where(done, 0.0, ep_ret),
+                carry.ep_count + done.astype(jnp.int32),
+                carry.steps + 1,
+            )
+            if st.episodes_budget:
+                new = EngineState(
+                    new.tables,
+                    *(jnp.where(live, n, o) for n, o in zip(new[1:], carry[1:])),
+                )
+            out = {"done": done & live, "ret": ep_ret, "len": t2}
+            if st.record:
+                out.update(obs=s, action=a, reward=r, next_obs=s2, terminated=term, truncated=trunc,
+                           episode=carry.ep_count, valid=live)
+            return new, out
+
+        def chunk(state: EngineState, seed_keys, chunk_index, t0):
+            keys = jax.vmap(lambda k: jax.random.fold_in(k, chunk_index))(seed_keys)
+            u = jax.vmap(lambda k: jax.random.uniform(k, (length, st.n_u)))(keys)
+            u = jnp.transpose(u, (1, 0, 2))  # (length, K, n_u)
+            if st.noisy:
+                nk = jax.vmap(lambda k: jax.random.fold_in(k, 1 << 20))(keys)
+                noise = jnp.transpose(jax.vmap(lambda k: jax.random.normal(k, (length,)))(nk))
+            else:
+                noise = jnp.zeros((length, 0), jnp.float32)
+            idx = t0 + jnp.arange(length, dtype=jnp.int32)
+            return jax.lax.scan(body, state, (u, idx, noise))
+
+        return jax.jit(chunk, donate_argnums=(0,))
+
+    # ------------------------------------------------------------------ driving
+    @property
+    def done(self) -> bool:
+        if self.steps_budget:
+            return self.step >= self.steps_budget
+        if self.step >= self.max_steps:
+            return True
+        return bool(np.all(np.asarray(self.state.ep_count) >= self.episodes_budget))
+
+    @property
+    def budget_exhausted(self) -> bool:
+        """True when an episode budget stopped at ``max_steps`` before every seed finished."""
+        return bool(self.episodes_budget) and self.step >= self.max_steps and not bool(
+            np.all(np.asarray(self.state.ep_count) >= self.episodes_budget)
+        )
+
+    def run_chunk(self) -> dict[str, Any]:
+        """Advance every seed by one chunk; return that chunk's metrics."""
+        if self.done:
+            raise QLearnError("this run's budget is already spent.")
+        length = self.chunk_size
+        if self.steps_budget:
+            length = min(length, self.steps_budget - self.step)
+        else:
+            length = min(length, self.max_steps - self.step)
+        fn = self._compiled.get(length)
+        if fn is None:
+            fn = self._compiled[length] = self._build_chunk(length)
+        start = _time.perf_counter()
+        self.state, out = fn(self.state, self._seed_keys(), jnp.int32(self.chunk_index), jnp.int32(self.step))
+        out = jax.device_get(out)
+        elapsed = _time.perf_counter() - start
+        self.wall_seconds += elapsed
+        done = out["done"]
+        t_idx, k_idx = np.nonzero(done)
+        order = np.lexsort((t_idx, k_idx))  # by seed, then time
+        t_idx, k_idx = t_idx[order], k_idx[order]
+        rets, lens = out["ret"][t_idx, k_idx], out["len"][t_idx, k_idx]
+        self._episodes[0].append(k_idx.astype(np.int32))
+        self._episodes[1].append(rets.astype(np.float64))
+        self._episodes[2].append(lens.astype(np.int64))
+        if self.record:
+            self._transitions.append({k: np.asarray(v).T for k, v in out.items() if k not in ("done", "ret", "len")})
+        self.step += length
+        self.chunk_index += 1
+        metrics = {
+            "chunk": self.chunk_index,
+            "step": self.step,
+            "episodes": float(np.mean(np.asarray(self.state.ep_count))),
+            "chunk_episodes": int(len(rets)),
+            "mean_return": float(np.mean(rets)) if len(rets) else None,
+            "mean_length": float(np.mean(lens)) if len(lens) else None,
+            "seconds": elapsed,
+            "steps_per_second": length * self.seeds / max(elapsed, 1e-9),
+        }
+        if self.config.exploration == "epsilon-greedy":
+            time = self.step if self.steps_budget else metrics["episodes"]
+            total = self.steps_budget or self.episodes_budget
+            metrics["epsilon"] = float(self.config.epsilon.value(time, total))
+        self.metrics.append(metrics)
+        return metrics
+
+    def run(self, callback=None):
+        """Run chunks until the budget is spent (or ``callback`` returns False); return the Run."""
+        while not self.done:
+            metrics = self.run_chunk()
+            if callback is not None and callback(self, metrics) is False:
+                break
+        return self.result()
+
+    # ------------------------------------------------------------------ results
+    def episode_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(returns, lengths, counts): (seeds, E) padded with NaN / -1, and episodes per seed."""
+        K = self.seeds
+        if self._episodes[0]:
+            k = np.concatenate(self._episodes[0])
+            r = np.concatenate(self._episodes[1])
+            n = np.concatenate(self._episodes[2])
+        else:
+            k, r, n = np.zeros(0, np.int32), np.zeros(0), np.zeros(0, np.int64)
+        counts = np.bincount(k, minlength=K)
+        E = int(counts.max()) if K else 0
+        returns = np.full((K, E), np.nan)
+        lengths = np.full((K, E), -1, np.int64)
+        order = np.argsort(k, kind="stable")
+        k, r, n = k[order], r[order], n[order]
+        offsets = np.concatenate([[0], np.cumsum(counts)])
+        pos = np.arange(len(k)) - offsets[k]
+        returns[k, pos] = r
+        lengths[k, pos] = n
+        return returns, lengths, counts
+
+    def q_tables(self) -> np.ndarray:
+        """The table the agent acts on, (seeds, S, A) — (seeds, H, S, A) for UCB-Q."""
+        st = self.static
+        q = np.asarray(self.state.tables["q"], np.float64)
+        if self.algo == "double-q":
+            q = (q + np.asarray(self.state.tables["q2"], np.float64)) / 2.0
+        if self.algo == "ucb-q":
+            return q.reshape(st.K, st.H, st.S, st.A)
+        return q.reshape(st.K, st.S, st.A)
+
+    def _raw_transitions(self) -> dict[str, np.ndarray]:
+        if not self._transitions:
+            return {}
+        keys = self._transitions[0].keys()
+        return {k: np.concatenate([c[k] for c in self._transitions], axis=1) for k in keys}
+
+    def transitions(self) -> dict[str, np.ndarray] | None:
+        """Recorded steps as (seeds, T) arrays; ``valid`` only under an episode budget."""
+        if not self.record:
+            return None
+        out = self._raw_transitions()
+        if self.steps_budget:
+            out.pop("valid", None)
+        return out
+
+    def result(self):
+        from qlearn.train.run import Run
+
+        returns, lengths, counts = self.episode_arrays()
+        return Run(
+            algo=self.algo,
+            config=self.config.to_dict(),
+            env=self.env,
+            mdp=self.mdp,
+            seeds=self.seeds,
+            seed=self.seed,
+            q=self.q_tables(),
+            episode_returns=returns,
+            episode_lengths=lengths,
+            num_episodes=counts,
+            metrics=list(self.metrics),
+            transitions=self.transitions(),
+            wall_seconds=self.wall_seconds,
+            steps=self.step,
+            budget={"steps": self.steps_budget or None, "episodes": self.episodes_budget or None},
+            trainer=self,
+        )
+
+    # ------------------------------------------------------------------ checkpoints
+    def _meta(self) -> dict[str, Any]:
+        from qlearn import __version__
+
+        return {
+            "kind": "tabular",
+            "trainer_format_version": FORMAT_VERSION,
+            "qlearn_version": __version__,
+            "algo": self.algo,
+            "hyperparameters": self.config.to_dict(),
+            "env": env_spec(self.env),
+            "steps": self.steps_budget or None,
+            "episodes": self.episodes_budget or None,
+            "seeds": self.seeds,
+            "seed": self.seed,
+            "record_transitions": self.record,
+            "chunk_size": self.chunk_size,
+            "max_steps": self.max_steps,
+            "chunk_index": self.chunk_index,
+            "step": self.step,
+            "wall_seconds": self.wall_seconds,
+            "metrics": self.metrics,
+        }
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        arrays: dict[str, np.ndarray] = {}
+        for name, v in self.state.tables.items():
+            arrays[f"tables/{name}"] = np.asarray(v)
+        for name in ("s", "t", "pending", "ep_return", "ep_count", "steps"):
+            arrays[f"state/{name}"] = np.asarray(getattr(self.state, name))
+        for i, name in enumerate(("seed", "return", "length")):
+            arrays[f"episodes/{name}"] = (
+                np.concatenate(self._episodes[i]) if self._episodes[i] else np.zeros(0, [np.int32, np.float64, np.int64][i])
+            )
+        if self.record:
+            for k, v in self._raw_transitions().items():
+                arrays[f"transitions/{k}"] = v
+        if env_spec(self.env) is None:
+            mdp = self.mdp
+            arrays.update({
+                "mdp/transitions": mdp.transitions, "mdp/rewards": mdp.rewards,
+                "mdp/terminates": mdp.terminates, "mdp/terminal": mdp.terminal,
+                "mdp/initial": mdp.initial, "mdp/action_mask": mdp.action_mask,
+            })
+            if mdp.reward_std is not None:
+                arrays["mdp/reward_std"] = mdp.reward_std
+        return arrays
+
+    def checkpoint(self, directory) -> None:
+        """Atomically write the full trainer state (see ``qlearn.io.checkpoint``)."""
+        from qlearn.io.checkpoint import save_checkpoint
+
+        meta = self._meta()
+        if env_spec(self.env) is None:
+            meta["mdp_time_limit"] = self.mdp.time_limit
+            meta["mdp_name"] = self.mdp.name
+        save_checkpoint(directory, meta, self.state_arrays())
+
+    @classmethod
+    def restore(cls, directory) -> TabularTrainer:
+        """Rebuild a trainer from :meth:`checkpoint`'s files, ready to continue."""
+        from qlearn.io.checkpoint import load_checkpoint
+
+        meta, arrays = load_checkpoint(directory)
+        return cls.from_checkpoint(meta, arrays)
+
+    @classmethod
+    def from_checkpoint(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> TabularTrainer:
+        if meta.get("kind") != "tabular":
+            raise QLearnError(f"checkpoint holds a '{meta.get('kind')}' run, not a tabular one.")
+        if meta.get("trainer_format_version") != FORMAT_VERSION:
+            raise QLearnError(
+                f"checkpoint has tabular format version {meta.get('trainer_format_version')!r}; "
+                f"this qlearn reads version {FORMAT_VERSION}."
+            )
+        spec = meta["env"]
+        if spec is None:
+            t = arrays["mdp/terminates"]
+            mdp = TabularMDP(
+                arrays["mdp/transitions"], arrays["mdp/rewards"], terminal=t, initial=arrays["mdp/initial"],
+                time_limit=meta.get("mdp_time_limit"), action_mask=arrays["mdp/action_mask"],
+                reward_std=arrays.get("mdp/reward_std"), name=meta.get("mdp_name", "mdp"),
+            )
+            env: Any = mdp
+        else:
+            from qlearn.envs.registry import make
+
+            env = make(spec["name"], **spec.get("kwargs", {}))
+        trainer = cls(
+            env, meta["algo"], steps=meta["steps"], episodes=meta["episodes"], seeds=meta["seeds"],
+            seed=meta["seed"], record_transitions=meta["record_transitions"], chunk_size=meta["chunk_size"],
+            max_steps=meta["max_steps"] if meta["episodes"] else None, **meta["hyperparameters"],
+        )
+        tables = {k.split("/", 1)[1]: jnp.asarray(v) for k, v in arrays.items() if k.startswith("tables/")}
+        fields = {name: jnp.asarray(arrays[f"state/{name}"]) for name in ("s", "t", "pending", "ep_return", "ep_count", "steps")}
+        trainer.state = EngineState(tables=tables, **fields)
+        trainer.chunk_index = int(meta["chunk_index"])
+        trainer.step = int(meta["step"])
+        trainer.wall_seconds = float(meta["wall_seconds"])
+        trainer.metrics = list(meta["metrics"])
+        trainer._episodes = [[arrays["episodes/seed"]], [arrays["episodes/return"]], [arrays["episodes/length"]]]
+        if trainer.record:
+            saved = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("transitions/")}
+            trainer._transitions = [saved] if saved else []
+        return trainer
+
+
+def env_spec(env: Any) -> dict[str, Any] | None:
+    """The JSON-able recipe that rebuilds ``env`` with ``qlearn.make``, or None."""
+    spec = getattr(env, "spec", None)
+    if isinstance(spec, dict) and "name" in spec:
+        return spec
+    return None
