@@ -1,0 +1,35 @@
+"""Shared helpers for the exact solvers."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from qlearn.envs.tabular import TabularMDP
+from qlearn.errors import QLearnError, check_range
+
+
+def as_mdp(env_or_mdp: Any) -> TabularMDP:
+    """A TabularMDP from an MDP, a finite env (``to_mdp()``) or a registered env name."""
+    if isinstance(env_or_mdp, TabularMDP):
+        return env_or_mdp
+    if isinstance(env_or_mdp, str):
+        from qlearn.envs.registry import make
+
+        env_or_mdp = make(env_or_mdp)
+    to_mdp = getattr(env_or_mdp, "to_mdp", None)
+    if to_mdp is None:
+        raise QLearnError(
+            f"env must be a finite environment (with to_mdp()), a TabularMDP or a name, got {type(env_or_mdp).__name__}."
+        )
+    mdp = to_mdp()
+    if not isinstance(mdp, TabularMDP):
+        raise QLearnError(f"{type(env_or_mdp).__name__}.to_mdp() must return a TabularMDP.")
+    return mdp
+
+
+def check_gamma(gamma: Any) -> float:
+    return check_range("gamma", gamma, 0.0, 1.0)
+
+
+def check_horizon(horizon: Any) -> int:
+    return int(check_range("horizon", horizon, 1, None, integer=True))

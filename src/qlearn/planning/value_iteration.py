@@ -1,0 +1,179 @@
+"""Exact optimal values of a finite MDP: value iteration and finite-horizon backward induction.
+
+Bellman optimality backup (Bellman 1957; Puterman 1994, ch. 6; Sutton & Barto 2018, §4.4)::
+
+    Q(s, a) = r(s, a) + gamma * sum_s' P(s'|s,a) (1 - terminates[s,a,s']) V(s'),
+    V(s)    = max over allowed a of Q(s, a)
+
+where ``r(s, a) = sum_s' P(s'|s,a) R(s,a,s')`` (``mdp.mean_rewards``) and the continuation mass
+is ``mdp.continue_prob``: a terminating transition does not bootstrap. States flagged in
+``mdp.terminal`` (never decided in) have value 0 and ``q = 0``. Actions excluded by
+``mdp.action_mask`` get ``q = -inf`` (so ``argmax`` never picks them).
+
+With ``horizon=H`` the solver does backward induction over H decisions (Puterman 1994, ch. 4):
+``q`` is ``(H, S, A)``, ``v`` and ``policy`` are ``(H, S)`` and index ``h`` is the decision at
+step ``h`` of the episode (``H - h`` steps to go). This is the exact optimum of an episode cut
+off after H steps (e.g. by a time limit).
+
+Ties: ``policy`` takes the lowest-index maximiser, except with ``gamma == 1`` where, among the
+maximisers (within 1e-9), it picks the action with the fewest expected steps to termination
+— otherwise, e.g. in the introduction's GridWorld, "bump into the wall" ties with "walk to the
+goal" (both worth 1 undiscounted) and the greedy policy would never finish.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from qlearn.envs.tabular import TabularMDP
+from qlearn.errors import QLearnError, check_range
+from qlearn.planning._common import as_mdp, check_gamma, check_horizon
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """The result of :func:`solve`.
+
+    ``q`` (S, A) or (H, S, A): optimal action values (``-inf`` for masked actions, 0 in
+    terminal states); ``v`` (S,) or (H, S); ``policy`` (S,) or (H, S) int; ``value``: the
+    optimal expected return from the start distribution; ``iterations``: sweeps done.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    policy: np.ndarray
+    value: float
+    gamma: float
+    horizon: int | None
+    iterations: int
+
+    def greedy_actions(self, s: int, atol: float = 1e-9) -> np.ndarray:
+        """All optimal actions in state ``s`` (stationary solutions): the ties."""
+        q = self.q[s] if self.horizon is None else self.q[0, s]
+        return np.flatnonzero(q >= q.max() - atol * max(1.0, abs(q.max())))
+
+
+def _backup(mdp: TabularMDP, r: np.ndarray, C: np.ndarray, V: np.ndarray, gamma: float) -> np.ndarray:
+    S, A = r.shape
+    Q = r + gamma * (C @ V).reshape(S, A)
+    Q = np.where(mdp.action_mask, Q, -np.inf)
+    Q[mdp.terminal] = 0.0
+    return Q
+
+
+def _tables(mdp: TabularMDP):
+    S, A = mdp.num_states, mdp.num_actions
+    r = np.array(mdp.mean_rewards)
+    r[mdp.terminal] = 0.0
+    C = np.array(mdp.continue_prob).reshape(S * A, S)
+    C[np.repeat(mdp.terminal, A)] = 0.0
+    return r, C
+
+
+def _fewest_steps_policy(mdp: TabularMDP, Q: np.ndarray, V: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Among near-optimal actions, those with the fewest expected steps to termination."""
+    S, A = Q.shape
+    opt = Q >= V[:, None] - 1e-9 * np.maximum(1.0, np.abs(V))[:, None]
+    opt &= mdp.action_mask
+    opt[mdp.terminal] = True
+    D = np.zeros(S)
+    cap = 10.0 * S * S + 1000.0
+    for _ in range(20 * S + 1000):
+        steps = np.where(opt, 1.0 + (C @ D).reshape(S, A), np.inf)
+        Dn = np.minimum(steps.min(axis=1), cap)
+        Dn[mdp.terminal] = 0.0
+        if np.max(np.abs(Dn - D)) < 1e-9:
+            D = Dn
+            break
+        D = Dn
+    steps = np.where(opt, (C @ D).reshape(S, A), np.inf)
+    return np.argmin(steps, axis=1)
+
+
+def value_iteration(
+    env_or_mdp: Any, gamma: float, tol: float = 1e-10, max_iterations: int = 100_000
+) -> Solution:
+    """Infinite-horizon value iteration (vectorised numpy); stops when ``max |ΔV| <= tol``.
+
+    With ``gamma == 1`` the values may not converge (a cycle that collects reward forever,
+    e.g. a continuing task): that raises :class:`QLearnError`, as does running out of
+    ``max_iterations``.
+    """
+    mdp = as_mdp(env_or_mdp)
+    gamma = check_gamma(gamma)
+    tol = check_range("tol", tol, 0.0, None, low_open=True)
+    max_iterations = int(check_range("max_iterations", max_iterations, 1, None, integer=True))
+    r, C = _tables(mdp)
+    V = np.zeros(mdp.num_states)
+    history: list[float] = []
+    converged = False
+    it = 0
+    for it in range(1, max_iterations + 1):
+        Q = _backup(mdp, r, C, V, gamma)
+        Vn = Q.max(axis=1)
+        if not np.all(np.isfinite(Vn)):
+            raise QLearnError(f"value iteration on '{mdp.name}' diverged (values became infinite).")
+        delta = float(np.max(np.abs(Vn - V)))
+        V = Vn
+        if delta <= tol:
+            converged = True
+            break
+        history.append(delta)
+        if gamma == 1.0 and it >= 1000 and it % 500 == 0 and delta >= 0.99 * history[it - 501]:
+            raise QLearnError(
+                f"value iteration with gamma=1 does not converge on '{mdp.name}': some policy collects "
+                "reward forever without terminating; use gamma < 1 or a finite horizon."
+            )
+    if not converged:
+        raise QLearnError(
+            f"value iteration on '{mdp.name}' did not converge within max_iterations={max_iterations} "
+            f"(last change {delta:.3g} > tol={tol:g}); raise max_iterations, lower gamma or set a horizon."
+        )
+    Q = _backup(mdp, r, C, V, gamma)
+    if gamma == 1.0:
+        policy = _fewest_steps_policy(mdp, Q, V, C)
+    else:
+        policy = np.argmax(Q, axis=1)
+    value = float(mdp.initial @ V)
+    return Solution(q=Q, v=V, policy=policy.astype(np.int64), value=value, gamma=gamma, horizon=None, iterations=it)
+
+
+def backward_induction(env_or_mdp: Any, gamma: float, horizon: int) -> Solution:
+    """Finite-horizon optimum over ``horizon`` decisions (q (H, S, A), v and policy (H, S))."""
+    mdp = as_mdp(env_or_mdp)
+    gamma = check_gamma(gamma)
+    H = check_horizon(horizon)
+    S, A = mdp.num_states, mdp.num_actions
+    r, C = _tables(mdp)
+    q = np.zeros((H, S, A))
+    v = np.zeros((H, S))
+    V = np.zeros(S)
+    for h in range(H - 1, -1, -1):
+        Q = _backup(mdp, r, C, V, gamma)
+        q[h] = Q
+        V = Q.max(axis=1)
+        v[h] = V
+    policy = np.argmax(q, axis=2).astype(np.int64)
+    return Solution(q=q, v=v, policy=policy, value=float(mdp.initial @ v[0]), gamma=gamma, horizon=H, iterations=H)
+
+
+def solve(
+    env_or_mdp: Any,
+    gamma: float,
+    horizon: int | None = None,
+    tol: float = 1e-10,
+    max_iterations: int = 100_000,
+) -> Solution:
+    """Optimal Q, V, policy and start value of a finite MDP.
+
+    ``horizon=None`` solves the stationary (infinite-horizon, or until termination) problem by
+    value iteration, ignoring ``mdp.time_limit``; ``horizon=H`` solves the H-step problem by
+    backward induction (pass ``horizon=mdp.time_limit`` for the exact optimum under the time
+    limit). See the module docstring for masked actions, terminal states and ties.
+    """
+    if horizon is None:
+        return value_iteration(env_or_mdp, gamma, tol=tol, max_iterations=max_iterations)
+    return backward_induction(env_or_mdp, gamma, horizon)
