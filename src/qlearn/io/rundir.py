@@ -6,8 +6,9 @@
       config.json         algorithm, env spec, every hyperparameter, seeds, budget, versions
       metrics.jsonl       one line per jitted chunk, then one per episode (aggregated over seeds)
       summary.json        final numbers: returns, exact greedy value vs optimum, wall time, paths
-      checkpoint/         the trainer's own checkpoint (``trainer.checkpoint(dir)``), for --resume
-      checkpoint.json …   the finished Run (``run.save(dir)``), read back by ``qlearn.load(dir)``
+      checkpoint.json     the trainer's checkpoint (``trainer.checkpoint(dir)``, at intervals, on
+      checkpoint-*.npz    Ctrl-C and at the end as ``run.save(dir)``): ``qlearn.load(dir)`` reads it
+                          at any time and ``qlearn train --resume dir`` continues from it
       learning_curve.png  return and episode length per episode, mean and 10–90 % band over seeds
       q_values.png        grid worlds: max_a Q heatmap with greedy arrows (beside the optimum)
 
@@ -42,7 +43,6 @@ RUN_FORMAT_VERSION = 1
 CONFIG = "config.json"
 METRICS = "metrics.jsonl"
 SUMMARY = "summary.json"
-CHECKPOINT = "checkpoint"
 LEARNING_CURVE = "learning_curve.png"
 Q_VALUES = "q_values.png"
 TENSORBOARD = "tensorboard"
@@ -87,7 +87,8 @@ class RunDir:
 
     @property
     def checkpoint_path(self) -> Path:
-        return self.path / CHECKPOINT
+        """The trainer checkpoints into the run directory itself, so ``qlearn.load(dir)`` reads it."""
+        return self.path
 
     @property
     def tensorboard_path(self) -> Path:
@@ -169,7 +170,9 @@ class RunDir:
         return read_metrics(self.metrics_path)
 
     def has_checkpoint(self) -> bool:
-        return (self.checkpoint_path / "checkpoint.json").is_file()
+        from qlearn.io.checkpoint import META_NAME
+
+        return (self.checkpoint_path / META_NAME).is_file()
 
     def truncate_metrics(self, step: int) -> None:
         """Keep the chunk records up to ``step`` (the checkpoint's); drop everything after it."""
@@ -230,6 +233,7 @@ class Recorder:
         progress: Callable[[Any, dict[str, Any]], None] | None = None,
         chunk_index: int = 0,
         wall_offset: float = 0.0,
+        on_first_chunk: Callable[[Any], None] | None = None,
     ):
         self.rundir = rundir
         self.log = log
@@ -243,6 +247,7 @@ class Recorder:
         self._start = time.monotonic()
         self._wall_offset = wall_offset
         self.checkpoint_step: int | None = None
+        self._on_first_chunk = on_first_chunk
 
     @property
     def wall_seconds(self) -> float:
@@ -253,6 +258,8 @@ class Recorder:
 
     def __call__(self, trainer: Any, metrics: dict[str, Any]) -> bool:
         self.between_chunks = True
+        if self.trainer is None and self._on_first_chunk is not None:
+            self._on_first_chunk(trainer)
         self.trainer = trainer
         self.chunks += 1
         step = int(getattr(trainer, "step", metrics.get("step", 0)))

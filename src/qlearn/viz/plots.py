@@ -19,7 +19,10 @@ import numpy as np
 
 from qlearn.envs.protocol import GRID_ACTIONS, GridLayout
 
-_ARROW_DXY = {0: (0.0, -1.0), 1: (0.0, 1.0), 2: (-1.0, 0.0), 3: (1.0, 0.0)}  # image y grows downwards
+# Grid actions (up, down, left, right, then the king moves) as (dx, dy); image y grows downwards.
+_D = 0.7071
+_ARROW_DXY = {0: (0.0, -1.0), 1: (0.0, 1.0), 2: (-1.0, 0.0), 3: (1.0, 0.0),
+              4: (-_D, -_D), 5: (_D, -_D), 6: (-_D, _D), 7: (_D, _D)}
 _MARKS = {
     "G": ("goal", "#2e7d32"),
     "H": ("hole", "#b71c1c"),
@@ -51,18 +54,23 @@ def _save(fig, path: str | os.PathLike) -> Path:
 
 
 def moving_average(x: np.ndarray, width: int) -> np.ndarray:
-    """Trailing moving average along the last axis, ignoring NaN; the first points average what exists."""
+    """Trailing moving average along the last axis, ignoring NaN.
+
+    The window grows with the episode index, ``min(width, ceil(i / 5))`` points at episode ``i``,
+    so the first episodes are not blurred together (on a log axis they are most of the picture).
+    """
     x = np.asarray(x, dtype=float)
     if width <= 1:
         return x
+    n = x.shape[-1]
     valid = ~np.isnan(x)
-    filled = np.where(valid, x, 0.0)
-    csum = np.cumsum(filled, axis=-1)
-    ccount = np.cumsum(valid, axis=-1)
-    shifted_sum = np.concatenate([np.zeros(x.shape[:-1] + (width,)), csum[..., :-width]], axis=-1)
-    shifted_cnt = np.concatenate([np.zeros(x.shape[:-1] + (width,)), ccount[..., :-width]], axis=-1)
-    total = csum - shifted_sum[..., : x.shape[-1]]
-    count = ccount - shifted_cnt[..., : x.shape[-1]]
+    zero = np.zeros(x.shape[:-1] + (1,))
+    csum = np.concatenate([zero, np.cumsum(np.where(valid, x, 0.0), axis=-1)], axis=-1)
+    ccount = np.concatenate([zero, np.cumsum(valid, axis=-1)], axis=-1)
+    end = np.arange(1, n + 1)
+    start = end - np.minimum(width, np.ceil(end / 5).astype(int))
+    total = csum[..., end] - csum[..., start]
+    count = ccount[..., end] - ccount[..., start]
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
@@ -80,6 +88,7 @@ def plot_learning_curve(
     smoothing: int | None = None,
     reference_return: float | None = None,
     reference_label: str = "optimal policy",
+    log_x: bool | None = None,
 ) -> Path:
     """Mean return per episode across seeds with a 10–90 % band (smoothed); lengths in a second panel.
 
@@ -111,15 +120,33 @@ def plot_learning_curve(
             ax.plot(x, data[0], color="#1565c0", alpha=0.2, lw=0.8, label="raw")
         if ref is not None and np.isfinite(ref):
             ax.axhline(ref, color="#2e7d32", ls="--", lw=1.3, label=f"{reference_label} ({ref:.3g})")
-        smooth_note = f" (moving average of {width})" if width > 1 else ""
+        smooth_note = f" (moving avg. of ≤{width})" if width > 1 else ""
         ax.set_ylabel(label + smooth_note)
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=9, framealpha=0.85)
-    axes[-1, 0].set_xlabel("episode")
+    if log_x is None:
+        log_x = _learns_early(returns, width)
+    if log_x:
+        axes[-1, 0].set_xscale("log")
+    axes[-1, 0].set_xlabel("episode (log scale)" if log_x else "episode")
     axes[-1, 0].set_xlim(1, max(episodes, 2))
     axes[0, 0].set_title(title)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _learns_early(returns: np.ndarray, width: int) -> bool:
+    episodes = returns.shape[1]
+    if episodes < 200:
+        return False
+    with _quiet_nan_warnings():
+        mean = np.nanmean(moving_average(returns, width), axis=0)
+        final = np.nanmean(mean[-max(1, episodes // 10):])
+    first = mean[0]
+    if not (np.isfinite(final) and np.isfinite(first)) or abs(final - first) < 1e-9:
+        return False
+    close = np.flatnonzero(np.abs(mean - final) <= 0.1 * abs(final - first))
+    return bool(close.size) and close[0] < episodes / 20
 
 
 class _quiet_nan_warnings:
@@ -140,17 +167,24 @@ def plot_q_values(
     path: str | os.PathLike,
     *,
     title: str = "Learned state values and greedy policy",
+    policy: np.ndarray | None = None,
     reference_q: np.ndarray | None = None,
+    reference_policy: np.ndarray | None = None,
     reference_title: str = "Optimal (value iteration)",
 ) -> Path:
-    """Heatmap of max_a Q(s, a) per cell with greedy arrows; beside ``reference_q`` if given."""
+    """Heatmap of max_a Q(s, a) per cell with the policy's arrows; beside ``reference_q`` if given.
+
+    ``policy`` (S,) is the action drawn per state (default: argmax of ``q``, lowest index on ties).
+    """
     plt = _pyplot()
-    panels = [(title, np.asarray(q, dtype=float))]
+    q = np.asarray(q, dtype=float)
+    panels = [(title, q, _policy_or_argmax(policy, q))]
     if reference_q is not None:
-        panels.append((reference_title, np.asarray(reference_q, dtype=float)))
+        rq = np.asarray(reference_q, dtype=float)
+        panels.append((reference_title, rq, _policy_or_argmax(reference_policy, rq)))
     rows, cols = layout.shape
     decision = _decision_mask(layout)
-    values = [_cell_values(layout, qq, decision) for _, qq in panels]
+    values = [_cell_values(layout, qq, decision) for _, qq, _ in panels]
     finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.array([0.0])
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     if vmax - vmin < 1e-9:
@@ -163,9 +197,9 @@ def plot_q_values(
     cmap.set_bad("#cfcfcf")
     fontsize = max(6.0, min(11.0, 44.0 / max(rows, cols)))
     image = None
-    for ax, (panel_title, qq), grid_values in zip(axes[0], panels, values):
+    for ax, (panel_title, qq, pol), grid_values in zip(axes[0], panels, values):
         image = ax.imshow(grid_values, cmap=cmap, vmin=vmin, vmax=vmax, origin="upper")
-        _draw_cells(ax, layout, qq, grid_values, decision, vmin, vmax, fontsize)
+        _draw_cells(ax, layout, pol, grid_values, vmin, vmax, fontsize)
         ax.set_title(panel_title, fontsize=11)
         ax.set_xticks(range(cols))
         ax.set_yticks(range(rows))
@@ -177,13 +211,22 @@ def plot_q_values(
         ax.tick_params(which="minor", length=0)
     cbar = fig.colorbar(image, ax=list(axes[0]), fraction=0.046 * len(panels) / max(1, len(panels)), pad=0.03)
     cbar.set_label("state value  max_a Q(s, a)")
-    legend = "arrow = greedy action   S start   " + "   ".join(
+    legend = "arrow = action taken   S start   " + "   ".join(
         f"{letter} {name}" for letter, (name, _) in _MARKS.items() if np.any(layout.kind == letter)
     )
+    if np.any(layout.kind == "-"):
+        legend += "   red frame = penalty cell (its reward in the corner)"
     if np.any(layout.kind == "#") or np.any(layout.state_of_cell < 0):
         legend += "   grey = wall"
-    fig.text(0.01, 0.005, legend, fontsize=9, ha="left", va="bottom", color="#333333")
+    fig.text(0.01, 0.02, legend, fontsize=9, ha="left", va="bottom", color="#333333")
     return _save(fig, path)
+
+
+def _policy_or_argmax(policy: np.ndarray | None, q: np.ndarray) -> np.ndarray:
+    if policy is not None:
+        return np.asarray(policy).reshape(-1)
+    finite = np.where(np.isfinite(q), q, -np.inf)
+    return np.argmax(finite, axis=1)
 
 
 def _decision_mask(layout: GridLayout) -> np.ndarray:
@@ -194,12 +237,13 @@ def _decision_mask(layout: GridLayout) -> np.ndarray:
 def _cell_values(layout: GridLayout, q: np.ndarray, decision: np.ndarray) -> np.ndarray:
     soc = np.asarray(layout.state_of_cell)
     out = np.full(soc.shape, np.nan)
-    v = q.max(axis=1)
+    v = np.where(np.isfinite(q), q, -np.inf).max(axis=1)  # masked actions are -inf in Q*
+    v = np.where(np.isfinite(v), v, np.nan)
     out[decision] = v[soc[decision]]
     return out
 
 
-def _draw_cells(ax, layout, q, grid_values, decision, vmin, vmax, fontsize) -> None:
+def _draw_cells(ax, layout, policy, grid_values, vmin, vmax, fontsize) -> None:
     from matplotlib.patches import Rectangle
 
     soc = np.asarray(layout.state_of_cell)
@@ -210,36 +254,36 @@ def _draw_cells(ax, layout, q, grid_values, decision, vmin, vmax, fontsize) -> N
         for c in range(cols):
             k = kind[r, c]
             if soc[r, c] < 0 or k == "#":
-                ax.add_patch(Rectangle((c - 0.5, r - 0.5), 1, 1, facecolor="#9e9e9e", hatch="//", edgecolor="#757575", lw=0))
+                ax.add_patch(Rectangle((c - 0.5, r - 0.5), 1, 1, facecolor="#9e9e9e", hatch="//",
+                                       edgecolor="#757575", lw=0))
                 continue
             if k in _MARKS:
                 name, color = _MARKS[k]
                 ax.add_patch(Rectangle((c - 0.5, r - 0.5), 1, 1, facecolor=color, edgecolor="white", lw=0))
                 reward = float(layout.values[r, c])
                 label = f"{k}\n{name}" + (f"\n{reward:+g}" if reward else "")
-                ax.text(c, r, label, ha="center", va="center", color="white", fontsize=fontsize * 0.85, weight="bold")
+                ax.text(c, r, label, ha="center", va="center", color="white", fontsize=fontsize * 0.85,
+                        weight="bold")
                 continue
-            state = int(soc[r, c])
-            text_color = "black" if grid_values[r, c] > mid else "white"
-            best = int(np.argmax(q[state]))
-            ties = np.isclose(q[state], q[state, best], rtol=0, atol=1e-9)
-            shown = np.flatnonzero(ties) if ties.sum() < len(ties) else [best]
-            for a in shown:  # ties are all drawn; a cell where every action ties gets one arrow
-                dx, dy = _ARROW_DXY.get(int(a), (0.0, 0.0))
+            value = grid_values[r, c]
+            text_color = "black" if np.isfinite(value) and value > mid else "white"
+            action = int(policy[int(soc[r, c])])
+            if action in _ARROW_DXY:
+                dx, dy = _ARROW_DXY[action]
                 cy = r - 0.12
-                ax.annotate(
-                    "",
-                    xy=(c + 0.24 * dx, cy + 0.2 * dy),
-                    xytext=(c - 0.24 * dx * (len(shown) == 1), cy - 0.2 * dy * (len(shown) == 1)),
-                    arrowprops=dict(arrowstyle="-|>", color=text_color, lw=1.5, mutation_scale=8 + fontsize),
-                )
-            ax.text(c, r + 0.3, f"{grid_values[r, c]:.2f}", ha="center", va="center",
+                ax.annotate("", xy=(c + 0.24 * dx, cy + 0.2 * dy), xytext=(c - 0.24 * dx, cy - 0.2 * dy),
+                            arrowprops=dict(arrowstyle="-|>", color=text_color, lw=1.5, mutation_scale=8 + fontsize))
+            else:
+                ax.text(c, r - 0.12, str(action), ha="center", va="center", color=text_color, fontsize=fontsize)
+            ax.text(c, r + 0.3, f"{value:.2f}" if np.isfinite(value) else "–", ha="center", va="center",
                     color=text_color, fontsize=fontsize * 0.8)
             if k == "S":
-                ax.text(c - 0.44, r - 0.44, "S", ha="left", va="top", color=text_color, fontsize=fontsize * 0.8, weight="bold")
+                ax.text(c - 0.44, r - 0.44, "S", ha="left", va="top", color=text_color, fontsize=fontsize * 0.8,
+                        weight="bold")
             elif k == "-":
-                ax.text(c + 0.44, r - 0.44, f"{float(layout.values[r, c]):+g}", ha="right", va="top",
-                        color=text_color, fontsize=fontsize * 0.7)
+                ax.add_patch(Rectangle((c - 0.45, r - 0.45), 0.9, 0.9, fill=False, edgecolor="#e53935", lw=2.2))
+                ax.text(c + 0.42, r - 0.42, f"{float(layout.values[r, c]):+g}", ha="right", va="top",
+                        color="#e53935", fontsize=fontsize * 0.8, weight="bold")
 
 
 def action_names_for(num_actions: int) -> tuple[str, ...]:

@@ -16,7 +16,7 @@ from qlearn.envs.protocol import GRID_ACTIONS, GRID_ARROWS, GridLayout
 _NO_DECISION = {"#": "#", "G": "G", "H": "H", "C": "C"}
 
 
-def _cell_text(layout: GridLayout, r: int, c: int, policy: np.ndarray) -> str:
+def _cell_text(layout: GridLayout, r: int, c: int, policy: np.ndarray, arrows) -> str:
     kind = str(layout.kind[r, c])
     if kind in _NO_DECISION:
         return _NO_DECISION[kind]
@@ -24,22 +24,27 @@ def _cell_text(layout: GridLayout, r: int, c: int, policy: np.ndarray) -> str:
     if state < 0:
         return "#"
     action = int(policy[state])
-    return GRID_ARROWS[action] if 0 <= action < len(GRID_ARROWS) else str(action)
+    return arrows[action] if 0 <= action < len(arrows) else str(action)
 
 
-def render_policy(layout: GridLayout, policy: np.ndarray, *, title: str | None = None) -> str:
+def render_policy(
+    layout: GridLayout, policy: np.ndarray, *, title: str | None = None, arrows: tuple[str, ...] | None = None
+) -> str:
     """The policy (one action per state) as arrows on the grid, with a legend line.
 
-    The start cell's arrow is bracketed, ``[→]``.
+    The start cell's arrow is bracketed, ``[→]``; a penalty cell's is in parentheses, ``(→)``. ``arrows`` names each action (default: the four
+    grid arrows; king-move worlds pass eight).
     """
     policy = np.asarray(policy)
+    arrows = tuple(arrows) if arrows else GRID_ARROWS
     rows, cols = layout.shape
     lines = [title] if title else []
     for r in range(rows):
         cells = []
         for c in range(cols):
-            text = _cell_text(layout, r, c, policy)
-            cells.append(f"[{text}]" if layout.kind[r, c] == "S" else f" {text} ")
+            text = _cell_text(layout, r, c, policy, arrows)
+            kind = layout.kind[r, c]
+            cells.append(f"[{text}]" if kind == "S" else f"({text})" if kind == "-" else f" {text} ")
         lines.append("".join(cells).rstrip())
     legend = _legend(layout)
     if legend:
@@ -56,7 +61,8 @@ def _legend(layout: GridLayout) -> str:
         if letter in kinds:
             parts.append(f"{letter} {meaning}")
     if "-" in kinds:
-        parts.append("(penalty cells show their arrow)")
+        penalties = sorted({float(v) for v, k in zip(np.ravel(layout.values), np.ravel(layout.kind)) if k == "-"})
+        parts.append("( ) penalty " + "/".join(f"{v:g}" for v in penalties))
     return "  ".join(parts)
 
 
