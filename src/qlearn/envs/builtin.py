@@ -34,8 +34,11 @@ def _with_spec(env, name: str, kwargs: dict[str, Any]):
     return env
 
 
-def introduction_gridworld(**kwargs: Any) -> GridWorld:
-    """The introduction's 4x4 GridWorld; every GridWorld argument can be overridden."""
+def introduction_gridworld(label: str | None = None, **kwargs: Any) -> GridWorld:
+    """The introduction's 4x4 GridWorld; every GridWorld argument can be overridden (the env's
+    ``name`` is passed as ``label``, since ``make`` takes the registry name positionally)."""
+    if label is not None:
+        kwargs["name"] = label
     return GridWorld(**kwargs)
 
 

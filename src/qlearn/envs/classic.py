@@ -49,7 +49,7 @@ class MaximizationBias(FiniteEnv):
         mdp = TabularMDP(P, R, terminal=terminal, initial=[1.0, 0.0, 0.0], action_mask=mask,
                          reward_std=std, name=name)
         super().__init__(mdp, name=name, spec={"name": "maximization-bias", "kwargs": {
-            "n_actions": n_actions, "b_mean": b_mean, "b_std": b_std, "name": name}})
+            "n_actions": n_actions, "b_mean": b_mean, "b_std": b_std}})
 
     def render_text(self, s: int) -> str:
         return f"{['A', 'B', 'terminal'][int(s)]}\n"
@@ -87,4 +87,4 @@ class RiverSwim(FiniteEnv):
         mdp = TabularMDP(P, R, initial=init, time_limit=time_limit, name=name)
         super().__init__(mdp, name=name, spec={"name": "riverswim", "kwargs": {
             "n_states": n, "small_reward": small_reward, "large_reward": large_reward,
-            "time_limit": time_limit, "name": name}})
+            "time_limit": time_limit}})

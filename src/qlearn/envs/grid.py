@@ -28,6 +28,7 @@ extended):
 
 from __future__ import annotations
 
+import inspect
 import re
 from pathlib import Path
 from typing import Any
@@ -133,6 +134,13 @@ def _jsonify(value: Any) -> Any:
     if isinstance(value, float) and value.is_integer():
         return int(value)
     return value
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return bool(np.array_equal(np.asarray(a, dtype=object), np.asarray(b, dtype=object))) if a is not None or b is not None else True
+    except Exception:  # noqa: BLE001
+        return False
 
 
 class GridWorld(FiniteEnv):
@@ -349,11 +357,16 @@ class GridWorld(FiniteEnv):
             grid=values, start=starts[0] if len(starts) == 1 else starts, walls=walls, terminals=terminals,
             goals=goals, cliffs=cliffs, slip=float(slip) if not slippery else 0.0, slip_mode=slip_mode,
             slippery=bool(slippery), step_reward=step_reward, cliff_reward=cliff_reward, edge_reward=edge_reward,
-            wind=wind, king_moves=bool(king_moves), time_limit=time_limit, continuing=bool(continuing), name=name,
+            wind=wind, king_moves=bool(king_moves), time_limit=time_limit, continuing=bool(continuing),
             jumps=[[list(k), [list(v[0]), v[1]]] for k, v in jump_map.items()] or None,
         )
         if slippery:
             spec_kwargs["slip_mode"] = "other"
+        # make(name, **kwargs) takes the registry name positionally, so the label travels as "label"
+        defaults = {k: p.default for k, p in inspect.signature(GridWorld.__init__).parameters.items()}
+        spec_kwargs = {k: v for k, v in spec_kwargs.items() if not _same(v, defaults.get(k, object()))}
+        if name != "gridworld":
+            spec_kwargs["label"] = name
         super().__init__(mdp, name=name, spec={"name": "gridworld", "kwargs": _jsonify(spec_kwargs)})
 
     # ------------------------------------------------------------------------ helpers
