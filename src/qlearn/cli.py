@@ -96,7 +96,7 @@ def _check_unknown(parser: argparse.ArgumentParser, extras: list[str]) -> None:
     if first.startswith("-"):
         options = [s for a in parser._actions for s in a.option_strings if s.startswith("--")]
         flag = first.split("=", 1)[0]
-        raise unknown_name(f"option for '{parser.prog}'", flag, options)
+        raise unknown_name(f"{parser.prog} option", flag, options)
     raise UsageError(f"Unexpected argument '{first}' (see '{parser.prog} --help').")
 
 
@@ -155,6 +155,11 @@ def convert_value(f: dataclasses.Field, text: Any) -> Any:
     declared = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
     if isinstance(default, bool):
         return text
+    if declared in ("Any", "typing.Any", "object"):  # a number or a schedule text: the Config parses it
+        try:
+            return float(text)
+        except ValueError:
+            return text
     if isinstance(default, int) or declared in ("int",):
         try:
             return int(text)
@@ -849,10 +854,10 @@ def cmd_solve(argv: list[str]) -> int:
         raise QLearnError(f"'{env_name}' is not a finite environment, so it has no exact solution here.")
     mdp = env.to_mdp()
     solution = ql.solve(mdp, gamma=args.gamma)
-    v = np.asarray(solution.value, dtype=float)
+    v = np.asarray(solution.v, dtype=float)
     q = np.asarray(solution.q, dtype=float)
     policy = np.asarray(solution.policy)
-    start_value = float(np.asarray(mdp.initial, dtype=float) @ v)
+    start_value = float(solution.value)
     layout = layout_of(env)
     out.print(f"{env_name}: {mdp.num_states} states, {mdp.num_actions} actions, γ = {args.gamma:g}")
     out.print(f"Optimal value from the start: {start_value:.6f}")

@@ -54,8 +54,25 @@ DEFAULT_CHUNK = 10_000
 FORMAT_VERSION = 1
 
 
+_U21 = 1.0 / (1 << 21)
+
+
+def _uniform21(bits):
+    return bits.astype(jnp.float32) * jnp.float32(_U21)
+
+
+def _uniforms(words):
+    """Three 21-bit uniforms in [0, 1) and a fair coin (0. or 1.) from two random 32-bit words."""
+    w0, w1 = words[0], words[1]
+    u_act = _uniform21(w0 >> 11)
+    u_env = _uniform21(w1 >> 11)
+    u_reset = _uniform21(((w0 & 0x7FF) << 10) | ((w1 >> 1) & 0x3FF))
+    coin = (w1 & 1).astype(jnp.float32)
+    return u_act, u_env, u_reset, coin
+
+
 class EngineState(NamedTuple):
-    tables: dict  # "q" (K·S or K·H·S, A) float32, "n" visit counts int32, "q2"/"n1" for double-q
+    tables: dict  # per seed: "q" (S or H·S, A) float32, "n" visit counts int32, "q2"/"n1" for double-q
     s: jax.Array  # (K,) current state
     t: jax.Array  # (K,) steps into the current episode
     pending: jax.Array  # (K,) Sarsa's already-chosen next action, -1 when none
@@ -102,7 +119,7 @@ class _Static:
     noisy: bool
     full_mask: bool
     record: bool
-    n_u: int
+    n_words: int
 
 
 class TabularTrainer:
@@ -160,14 +177,14 @@ class TabularTrainer:
             limit = H if not limit else min(limit, H)
         self.horizon = H if algo == "ucb-q" else None
         succ = mdp.successors
-        n_u = 1 + 1 + 1 + (1 if algo == "double-q" else 0) + (1 if algo == "sarsa" else 0)
+        n_words = 3 if algo == "sarsa" else 2  # see _uniforms
         self.static = _Static(
             algo=algo, K=self.seeds, S=S, A=A, H=H, limit=limit,
             steps_budget=self.steps_budget, episodes_budget=self.episodes_budget,
             stochastic=succ.next_state.shape[2] > 1,
             random_start=int(np.count_nonzero(mdp.initial)) > 1,
             noisy=mdp.reward_std is not None and bool(np.any(mdp.reward_std > 0)),
-            full_mask=bool(mdp.action_mask.all()), record=self.record, n_u=n_u,
+            full_mask=bool(mdp.action_mask.all()), record=self.record, n_words=n_words,
         )
         self._consts = self._make_consts()
         self.state = self._init_state()
@@ -204,14 +221,14 @@ class TabularTrainer:
 
     def _init_state(self) -> EngineState:
         st = self.static
-        rows = st.K * st.H * st.S
+        shape = (st.K, st.H * st.S, st.A)
         q0 = float(self.config.q_init)
         if self.algo == "ucb-q":
             q0 = float(self.config.value_bound if self.config.value_bound is not None else st.H)
-        tables = {"q": jnp.full((rows, st.A), q0, jnp.float32), "n": jnp.zeros((rows, st.A), jnp.int32)}
+        tables = {"q": jnp.full(shape, q0, jnp.float32), "n": jnp.zeros(shape, jnp.int32)}
         if self.algo == "double-q":
-            tables["q2"] = jnp.full((rows, st.A), q0, jnp.float32)
-            tables["n1"] = jnp.zeros((rows, st.A), jnp.int32)
+            tables["q2"] = jnp.full(shape, q0, jnp.float32)
+            tables["n1"] = jnp.zeros(shape, jnp.int32)
         # First start states: drawn like every later reset, from a dedicated key per seed.
         keys = self._seed_keys()
         u0 = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 2**31 - 1), ()))(keys)
@@ -232,105 +249,89 @@ class TabularTrainer:
         cfg = self.config
         consts = self._consts
         mod = _MODULES[st.algo]
-        K, S, A, H = st.K, st.S, st.A, st.H
+        S, A, H = st.S, st.A, st.H
         gamma = jnp.float32(cfg.gamma)
-        seed_rows = jnp.arange(K, dtype=jnp.int32) * (H * S)
         steps_mode = st.steps_budget > 0
         total = float(st.steps_budget if steps_mode else st.episodes_budget)
-        mask_all = consts["mask"]
+        start_state = self._start_state()
+        Ks = consts["cum"].shape[1]
         if st.algo == "ucb-q":
             T = st.steps_budget if steps_mode else st.episodes_budget * H
             iota = math.log(S * A * max(T, 1) / cfg.p)
             value_bound = float(cfg.value_bound if cfg.value_bound is not None else H)
 
-        def rows_of(s, t):
-            if H == 1:
-                return seed_rows + s
-            return seed_rows + jnp.minimum(t, H - 1) * S + s
+        def row_of(s, t):
+            return s if H == 1 else jnp.minimum(t, H - 1) * S + s
 
         def mask_of(s):
-            if st.full_mask:
-                return jnp.ones((K, A), bool)
-            return jnp.take(mask_all, s, axis=0)
+            return jnp.ones((A,), bool) if st.full_mask else consts["mask"][s]
 
-        def policy_probs(tables, rows, mask, time):
-            q_row = mod.acting_values(tables, rows)
+        def policy_probs(tables, row, mask, time):
+            q_row = mod.acting_values(tables, row)
             if cfg.exploration == "epsilon-greedy":
                 return ex.epsilon_greedy_probs(q_row, mask, cfg.epsilon.value(time, total))
             if cfg.exploration == "softmax":
                 return ex.softmax_probs(q_row, mask, cfg.temperature.value(time, total))
-            return ex.ucb_probs(q_row, mask, gather_rows(tables["n"], rows), cfg.c)
+            return ex.ucb_probs(q_row, mask, gather_rows(tables["n"], row), cfg.c)
 
         def body(carry: EngineState, x):
-            u, i, noise = x
+            words, i, noise = x
+            u_act, u_env, u_reset, coin = _uniforms(words)
             tables = carry.tables
             time = (i if steps_mode else carry.ep_count).astype(jnp.float32)
-            if st.episodes_budget:
-                live = carry.ep_count < st.episodes_budget
-            else:
-                live = jnp.ones((K,), bool)
+            live = carry.ep_count < st.episodes_budget if st.episodes_budget else jnp.bool_(True)
             active = live.astype(jnp.float32)
 
             s, t = carry.s, carry.t
-            rows = rows_of(s, t)
-            mask = mask_of(s)
-            a = ex.sample_from_probs(policy_probs(tables, rows, mask, time), u[:, 0])
+            row = row_of(s, t)
+            a = ex.sample_from_probs(policy_probs(tables, row, mask_of(s), time), u_act)
             if st.algo == "sarsa":
                 a = jnp.where(carry.pending >= 0, carry.pending, a)
 
             # Environment: sample s' from the sparse successor table.
             sa = s * A + a
             if st.stochastic:
-                cum = jnp.take(consts["cum"], sa, axis=0)
-                j = jnp.minimum(jnp.sum((cum <= u[:, 1:2]).astype(jnp.int32), axis=1), cum.shape[1] - 1)
-                flat = sa * cum.shape[1] + j
-                s2 = jnp.take(consts["next"].reshape(-1), flat)
-                r = jnp.take(consts["rew"].reshape(-1), flat)
-                term = jnp.take(consts["term"].reshape(-1), flat)
+                j = jnp.minimum(jnp.sum((consts["cum"][sa] <= u_env).astype(jnp.int32)), Ks - 1)
             else:
-                s2 = jnp.take(consts["next"][:, 0], sa)
-                r = jnp.take(consts["rew"][:, 0], sa)
-                term = jnp.take(consts["term"][:, 0], sa)
+                j = 0
+            s2, r, term = consts["next"][sa, j], consts["rew"][sa, j], consts["term"][sa, j]
             if st.noisy:
-                r = r + jnp.take(consts["std"], sa) * noise
+                r = r + consts["std"][sa] * noise
             t2 = t + 1
-            trunc = (~term) & (t2 >= st.limit) if st.limit else jnp.zeros((K,), bool)
+            trunc = (~term) & (t2 >= st.limit) if st.limit else jnp.bool_(False)
             done = term | trunc
             discount = gamma * (1.0 - term.astype(jnp.float32))
-            next_rows = rows_of(s2, t2)
+            next_row = row_of(s2, t2)
             next_mask = mask_of(s2)
 
-            next_probs = next_action = coin = None
+            next_probs = next_action = None
             if st.algo in ("expected-sarsa", "sarsa"):
-                next_probs = policy_probs(tables, next_rows, next_mask, time)
+                next_probs = policy_probs(tables, next_row, next_mask, time)
             if st.algo == "sarsa":
-                next_action = ex.sample_from_probs(next_probs, u[:, 3])
-            if st.algo == "double-q":
-                coin = u[:, 3]
+                next_action = ex.sample_from_probs(next_probs, _uniform21(words[2] >> 11))
 
-            counts = scatter_add(tables["n"], rows, a, live.astype(jnp.int32))
+            counts = scatter_add(tables["n"], row, a, live.astype(jnp.int32))
             tables = {**tables, "n": counts}
-            batch = Batch(rows, a, r, discount, next_rows, next_mask, next_probs, next_action, coin, active)
+            batch = Batch(row, a, r, discount, next_row, next_mask, next_probs, next_action, coin, active)
             if st.algo == "double-q":
                 first = coin < 0.5
-                n1 = scatter_add(tables["n1"], rows, a, (live & first).astype(jnp.int32))
+                n1 = scatter_add(tables["n1"], row, a, (live & first).astype(jnp.int32))
                 tables = {**tables, "n1": n1}
-                n1_after = gather_sa(n1, rows, a)
-                n2_after = gather_sa(counts, rows, a) - n1_after
+                n1_after = gather_sa(n1, row, a)
+                n2_after = gather_sa(counts, row, a) - n1_after
                 tables = mod.update(tables, batch, alpha_value(cfg, n1_after, time, total),
                                     alpha_value(cfg, n2_after, time, total))
             elif st.algo == "ucb-q":
                 tables = mod.update(tables, batch, horizon=H, c=float(cfg.c), iota=iota, gamma=float(cfg.gamma),
                                     value_bound=value_bound, next_is_last=t2 >= H)
             else:
-                n_after = gather_sa(counts, rows, a)
-                tables = mod.update(tables, batch, alpha_value(cfg, n_after, time, total))
+                tables = mod.update(tables, batch, alpha_value(cfg, gather_sa(counts, row, a), time, total))
 
             ep_ret = carry.ep_return + r
             if st.random_start:
-                s0 = jnp.minimum(jnp.searchsorted(consts["init_cdf"], u[:, 2], side="right"), S - 1).astype(jnp.int32)
+                s0 = jnp.minimum(jnp.searchsorted(consts["init_cdf"], u_reset, side="right"), S - 1).astype(jnp.int32)
             else:
-                s0 = jnp.full((K,), self._start_state(), jnp.int32)
+                s0 = jnp.int32(start_state)
             new = EngineState(
                 tables,
                 jnp.where(done, s0, s2),
@@ -341,10 +342,7 @@ class TabularTrainer:
                 carry.steps + 1,
             )
             if st.episodes_budget:
-                new = EngineState(
-                    new.tables,
-                    *(jnp.where(live, n, o) for n, o in zip(new[1:], carry[1:])),
-                )
+                new = EngineState(new.tables, *(jnp.where(live, n, o) for n, o in zip(new[1:], carry[1:])))
             out = {"done": done & live, "ret": ep_ret, "len": t2}
             if st.record:
                 out.update(obs=s, action=a, reward=r, next_obs=s2, terminated=term, truncated=trunc,
@@ -353,15 +351,19 @@ class TabularTrainer:
 
         def chunk(state: EngineState, seed_keys, chunk_index, t0):
             keys = jax.vmap(lambda k: jax.random.fold_in(k, chunk_index))(seed_keys)
-            u = jax.vmap(lambda k: jax.random.uniform(k, (length, st.n_u)))(keys)
-            u = jnp.transpose(u, (1, 0, 2))  # (length, K, n_u)
+            words = jax.vmap(lambda k: jax.random.bits(k, (length, st.n_words), jnp.uint32))(keys)
             if st.noisy:
-                nk = jax.vmap(lambda k: jax.random.fold_in(k, 1 << 20))(keys)
-                noise = jnp.transpose(jax.vmap(lambda k: jax.random.normal(k, (length,)))(nk))
+                noise = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1 << 20), (length,)))(keys)
             else:
-                noise = jnp.zeros((length, 0), jnp.float32)
+                noise = jnp.zeros((st.K, length, 0), jnp.float32)
             idx = t0 + jnp.arange(length, dtype=jnp.int32)
-            return jax.lax.scan(body, state, (u, idx, noise))
+
+            def one_seed(args):
+                state_k, words_k, noise_k = args
+                return jax.lax.scan(body, state_k, (words_k, idx, noise_k))
+
+            # Seeds run one after another (lax.map), each as a scalar scan: see base.py.
+            return jax.lax.map(one_seed, (state, words, noise))
 
         return jax.jit(chunk, donate_argnums=(0,))
 
@@ -399,15 +401,13 @@ class TabularTrainer:
         elapsed = _time.perf_counter() - start
         self.wall_seconds += elapsed
         done = out["done"]
-        t_idx, k_idx = np.nonzero(done)
-        order = np.lexsort((t_idx, k_idx))  # by seed, then time
-        t_idx, k_idx = t_idx[order], k_idx[order]
-        rets, lens = out["ret"][t_idx, k_idx], out["len"][t_idx, k_idx]
+        k_idx, t_idx = np.nonzero(done)  # row-major: by seed, then time
+        rets, lens = out["ret"][k_idx, t_idx], out["len"][k_idx, t_idx]
         self._episodes[0].append(k_idx.astype(np.int32))
         self._episodes[1].append(rets.astype(np.float64))
         self._episodes[2].append(lens.astype(np.int64))
         if self.record:
-            self._transitions.append({k: np.asarray(v).T for k, v in out.items() if k not in ("done", "ret", "len")})
+            self._transitions.append({k: np.asarray(v) for k, v in out.items() if k not in ("done", "ret", "len")})
         self.step += length
         self.chunk_index += 1
         metrics = {

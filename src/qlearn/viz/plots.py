@@ -189,13 +189,13 @@ def plot_q_values(
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     if vmax - vmin < 1e-9:
         vmin, vmax = vmin - 0.5, vmax + 0.5
-    cell = max(0.55, min(1.1, 7.0 / max(rows, cols)))
+    cell = max(0.75, min(1.1, 9.0 / max(rows, cols)))
     fig_w = len(panels) * (cols * cell + 0.6) + 1.4
     fig_h = rows * cell + 1.3
     fig, axes = plt.subplots(1, len(panels), figsize=(fig_w, fig_h), squeeze=False)
     cmap = plt.get_cmap("viridis").copy()
     cmap.set_bad("#cfcfcf")
-    fontsize = max(6.0, min(11.0, 44.0 / max(rows, cols)))
+    fontsize = 10.0 * cell
     image = None
     for ax, (panel_title, qq, pol), grid_values in zip(axes[0], panels, values):
         image = ax.imshow(grid_values, cmap=cmap, vmin=vmin, vmax=vmax, origin="upper")

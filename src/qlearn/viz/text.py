@@ -108,7 +108,8 @@ def render_q_table(
     names = _state_names(num_states, layout)
     skip = _non_decision_states(num_states, layout)
     name_w = max(len("state"), *(len(n) for n in names))
-    cell_w = max(digits + 5, *(len(a) for a in action_names)) + 1
+    widest = max(len(f"{x:.{digits}f}") for x in q[np.isfinite(q)]) if np.isfinite(q).any() else 4
+    cell_w = max(widest + 1, *(len(a) for a in action_names)) + 2
     lines = [title] if title else []
     lines.append("state".ljust(name_w) + "".join(a.rjust(cell_w) for a in action_names))
     for s in range(num_states):

@@ -6,8 +6,10 @@ A tabular learner is a Config (hyperparameters, validated) plus two pure functio
 - ``acting_values(tables, rows) -> (K, A)``: the action values the agent acts on in those rows;
 - ``update(tables, batch, config) -> tables``: one TD update per seed.
 
-``tables`` is a dict of flat arrays: ``"q"`` (and ``"q2"`` for Double Q) of shape (rows, A),
-``"n"`` the update counts, where row = seed·S + s (or (seed·H + h)·S + s for UCB-Q).
+``tables`` is a dict of one seed's arrays: ``"q"`` (and ``"q2"`` for Double Q) of shape
+(rows, A) and ``"n"`` the visit counts, where row = s (or h·S + s for UCB-Q). Everything is
+unbatched (one seed, one transition): the engine loops over seeds instead of vmapping, because
+on the CPU XLA compiles scalar dynamic slices far better than batched gathers and scatters.
 """
 
 from __future__ import annotations
@@ -25,15 +27,15 @@ EXPLORATIONS = ("epsilon-greedy", "softmax", "ucb")
 
 
 class Batch(NamedTuple):
-    """One transition per seed, as the update sees it (all leading shape (K,))."""
+    """One transition of one seed, as the update sees it (scalars; masks and probs are (A,))."""
 
     row: jax.Array  # row of (s) in the flat tables
     action: jax.Array
     reward: jax.Array
     discount: jax.Array  # γ·(1 − terminated)
     next_row: jax.Array
-    next_mask: jax.Array  # (K, A) allowed actions in s'
-    next_probs: jax.Array | None  # (K, A) exploration policy at s' (Expected Sarsa)
+    next_mask: jax.Array  # (A,) allowed actions in s'
+    next_probs: jax.Array | None  # (A,) exploration policy at s' (Expected Sarsa)
     next_action: jax.Array | None  # a' actually taken next (Sarsa)
     coin: jax.Array | None  # uniform in [0, 1) (Double Q's table choice)
     active: jax.Array  # 1.0 while the seed is still within its budget
@@ -103,17 +105,14 @@ def alpha_value(config: TabularConfig, n_after, time, total):
     return config.alpha.value(time, total)
 
 
-def gather_rows(table, rows):
-    return table.at[rows].get(mode="promise_in_bounds")
+def gather_rows(table, row):
+    """Row ``row`` of a (rows, A) table: the action values of one state (a dynamic slice)."""
+    return table[row]
 
 
-def scatter_add(table, rows, actions, values):
-    A = table.shape[1]
-    flat = table.reshape(-1)
-    flat = flat.at[rows * A + actions].add(values, mode="promise_in_bounds", unique_indices=True)
-    return flat.reshape(table.shape)
+def scatter_add(table, row, action, value):
+    return table.at[row, action].add(value)
 
 
-def gather_sa(table, rows, actions):
-    A = table.shape[1]
-    return table.reshape(-1).at[rows * A + actions].get(mode="promise_in_bounds")
+def gather_sa(table, row, action):
+    return table[row, action]

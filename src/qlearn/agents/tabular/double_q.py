@@ -31,8 +31,8 @@ def update(tables, b: Batch, alpha_a, alpha_b):
     first = b.coin < 0.5
     n1 = gather_rows(q1, b.next_row)
     n2 = gather_rows(q2, b.next_row)
-    select = jnp.where(first[:, None], n1, n2)
-    evaluate = jnp.where(first[:, None], n2, n1)
+    select = jnp.where(first, n1, n2)
+    evaluate = jnp.where(first, n2, n1)
     target = double_q_target(b.reward, b.discount, select, evaluate, b.next_mask)
     current = jnp.where(first, gather_sa(q1, b.row, b.action), gather_sa(q2, b.row, b.action))
     step = b.active * (target - current)
