@@ -9,10 +9,31 @@
 
 from __future__ import annotations
 
-from qlearn.core import schedules
-from qlearn.envs.tabular import TabularMDP
-from qlearn.errors import QLearnError
-from qlearn.train.api import evaluate, load, train
+import os as _os
+import sys as _sys
+
+
+def _configure_host_devices() -> None:
+    """One XLA CPU device per core (up to 8), so independent seeds train in parallel.
+
+    Only possible before JAX is first imported; set QLEARN_HOST_DEVICES=1 to opt out, or put
+    ``--xla_force_host_platform_device_count`` in XLA_FLAGS yourself.
+    """
+    flags = _os.environ.get("XLA_FLAGS", "")
+    wanted = _os.environ.get("QLEARN_HOST_DEVICES")
+    if "jax" in _sys.modules or "xla_force_host_platform_device_count" in flags:
+        return
+    count = int(wanted) if wanted and wanted.isdigit() else min(_os.cpu_count() or 1, 8)
+    if count > 1:
+        _os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
+
+
+_configure_host_devices()
+
+from qlearn.core import schedules  # noqa: E402
+from qlearn.envs.tabular import TabularMDP  # noqa: E402
+from qlearn.errors import QLearnError  # noqa: E402
+from qlearn.train.api import evaluate, load, train  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -81,6 +81,21 @@ class EngineState(NamedTuple):
     steps: jax.Array  # (K,) env steps taken within the budget
 
 
+def _seed_devices(num_seeds: int) -> list:
+    """CPU devices to spread the seeds over: as many as divide the seed count evenly.
+
+    ``qlearn`` asks XLA for one host device per core when it is imported before JAX (see
+    ``qlearn/__init__.py``); seeds are independent, so each device runs its share alone.
+    """
+    devices = jax.devices()
+    if devices[0].platform != "cpu":
+        return devices[:1]
+    d = len(devices)
+    while d > 1 and num_seeds % d:
+        d -= 1
+    return devices[:d]
+
+
 def resolve_env(env: Any) -> tuple[Any, TabularMDP]:
     """Accept a registered name, an env with ``to_mdp()``, or a TabularMDP."""
     if isinstance(env, str):
@@ -355,7 +370,7 @@ class TabularTrainer:
             if st.noisy:
                 noise = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1 << 20), (length,)))(keys)
             else:
-                noise = jnp.zeros((st.K, length, 0), jnp.float32)
+                noise = jnp.zeros((seed_keys.shape[0], length, 0), jnp.float32)
             idx = t0 + jnp.arange(length, dtype=jnp.int32)
 
             def one_seed(args):
@@ -365,6 +380,15 @@ class TabularTrainer:
             # Seeds run one after another (lax.map), each as a scalar scan: see base.py.
             return jax.lax.map(one_seed, (state, words, noise))
 
+        devices = _seed_devices(st.K)
+        if len(devices) > 1:
+            from jax.sharding import Mesh, PartitionSpec
+
+            seeds_axis, replicated = PartitionSpec("seeds"), PartitionSpec()
+            chunk = jax.shard_map(
+                chunk, mesh=Mesh(np.array(devices), ("seeds",)),
+                in_specs=(seeds_axis, seeds_axis, replicated, replicated), out_specs=seeds_axis, check_vma=False,
+            )
         return jax.jit(chunk, donate_argnums=(0,))
 
     # ------------------------------------------------------------------ driving
