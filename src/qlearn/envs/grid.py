@@ -24,6 +24,12 @@ extended):
   either perpendicular, 1/3 each (``slip=2/3``, perpendicular; Gymnasium ``frozen_lake.py``).
 * ``jumps={(r, c): ((r2, c2), reward)}``: every action in ``(r, c)`` moves to ``(r2, c2)`` and
   gives ``reward`` (Ex. 3.5's A → A' and B → B').
+* Several start cells give a uniform start distribution; cliffs send the agent to the first.
+
+:meth:`GridWorld.layout` describes the cells for plots (``envs/protocol.py``): ``'S'`` start,
+``'G'`` goal, ``'H'`` other terminal (FrozenLake's holes), ``'C'`` cliff (value = the cliff
+reward), ``'#'`` wall (state -1), ``'-'`` a negative non-terminal cell, ``'.'`` anything else
+(jump cells carry their jump reward in ``values``).
 """
 
 from __future__ import annotations
@@ -405,6 +411,8 @@ class GridWorld(FiniteEnv):
         vals = self.grid.copy()
         for r, c in self.cliffs:
             vals[r, c] = self.cliff_reward
+        for (r, c), (_dst, rew) in self.jumps.items():
+            vals[r, c] = rew
         return GridLayout(state_of_cell=state_of_cell, kind=kind, values=vals)
 
     def render_text(self, s: int) -> str:
