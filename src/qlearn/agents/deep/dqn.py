@@ -1,0 +1,278 @@
+"""DQN (Mnih et al. 2015) and its extensions, as options of one implementation.
+
+- ``double``: Double DQN targets (van Hasselt, Guez & Silver 2016).
+- ``dueling``: dueling heads, Q = V + A - mean(A) (Wang et al. 2016).
+- ``n_step``: n-step returns; the window stops at an episode end (termination: no bootstrap;
+  truncation: bootstrap from the true next observation).
+- ``prioritized``: proportional prioritized replay on a sum tree, α, β annealed to 1,
+  max-priority insertion, importance weights (Schaul et al. 2016).
+- ``distributional``: C51 (Bellemare, Dabney & Munos 2017) with ``num_atoms`` on [v_min, v_max].
+- Huber or MSE loss, gradient clipping by global norm, hard (``tau`` = 1) or Polyak target
+  updates, a linear ε schedule, ``num_envs`` parallel envs, an MLP or a small conv torso.
+
+Hyperparameter names and their units follow Stable-Baselines3's ``DQN`` so an RL Zoo config
+runs unchanged: ``train_freq`` counts vector steps, ``target_update_interval`` and
+``learning_starts`` count env steps (transitions), ``exploration_fraction`` is a fraction of the
+run's total env steps. The defaults are tuned for CartPole-v1 (see docs/algorithms/dqn.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from qlearn.agents.deep.common import (
+    DeepAgent,
+    EnvInfo,
+    Transition,
+    check_bool,
+    check_choice,
+    check_net_arch,
+    epsilon_greedy,
+    linear_schedule,
+)
+from qlearn.core import losses
+from qlearn.core.networks import QNetwork
+from qlearn.errors import QLearnError, check_range
+from qlearn.replay import prioritized as per
+from qlearn.replay import uniform
+
+
+def _help(text: str) -> dict:
+    return {"help": text}
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    learning_rate: float = field(default=2.3e-3, metadata=_help("Adam step size."))
+    buffer_size: int = field(default=100_000, metadata=_help("Replay buffer capacity in transitions."))
+    learning_starts: int = field(default=1_000, metadata=_help("Env steps collected before learning begins."))
+    batch_size: int = field(default=64, metadata=_help("Transitions per gradient step."))
+    tau: float = field(default=1.0, metadata=_help("Target update rate: 1 copies the online net (hard update), <1 is Polyak averaging."))
+    gamma: float = field(default=0.99, metadata=_help("Discount factor."))
+    train_freq: int = field(default=16, metadata=_help("Train every this many vector steps."))
+    gradient_steps: int = field(default=8, metadata=_help("Gradient steps per training round."))
+    target_update_interval: int = field(default=10, metadata=_help("Update the target net every this many env steps."))
+    exploration_fraction: float = field(default=0.16, metadata=_help("Fraction of the run over which ε decays linearly."))
+    exploration_initial_eps: float = field(default=1.0, metadata=_help("Initial ε of ε-greedy exploration."))
+    exploration_final_eps: float = field(default=0.04, metadata=_help("Final ε of ε-greedy exploration."))
+    max_grad_norm: float = field(default=10.0, metadata=_help("Clip gradients to this global norm (0 disables clipping)."))
+    net_arch: tuple[int, ...] = field(default=(256, 256), metadata=_help("Hidden layer widths of the Q-network MLP."))
+    torso: str = field(default="auto", metadata=_help("Network torso: mlp, conv (3x3x16 for image observations) or auto (conv for 3-D observations)."))
+    num_envs: int = field(default=1, metadata=_help("Parallel environments per seed."))
+    loss: str = field(default="huber", metadata=_help("TD loss: huber or mse (ignored by distributional, which uses cross-entropy)."))
+    double: bool = field(default=False, metadata=_help("Use Double DQN targets."))
+    dueling: bool = field(default=False, metadata=_help("Use a dueling head (Q = V + A - mean A)."))
+    n_step: int = field(default=1, metadata=_help("Steps per multi-step return."))
+    prioritized: bool = field(default=False, metadata=_help("Use proportional prioritized replay."))
+    prioritized_alpha: float = field(default=0.6, metadata=_help("Prioritized replay exponent α (0 = uniform)."))
+    prioritized_beta0: float = field(default=0.4, metadata=_help("Initial importance-weight exponent β, annealed to 1 over the run."))
+    prioritized_eps: float = field(default=1e-6, metadata=_help("Added to |TD error| so no priority is zero."))
+    distributional: bool = field(default=False, metadata=_help("Learn a categorical return distribution (C51)."))
+    num_atoms: int = field(default=51, metadata=_help("Atoms of the C51 support."))
+    v_min: float = field(default=-10.0, metadata=_help("Lowest atom of the C51 support."))
+    v_max: float = field(default=10.0, metadata=_help("Highest atom of the C51 support."))
+
+    def __post_init__(self) -> None:
+        check_range("learning_rate", self.learning_rate, 0, low_open=True)
+        check_range("buffer_size", self.buffer_size, 1, integer=True)
+        check_range("learning_starts", self.learning_starts, 0, integer=True)
+        check_range("batch_size", self.batch_size, 1, integer=True)
+        check_range("tau", self.tau, 0, 1, low_open=True)
+        check_range("gamma", self.gamma, 0, 1)
+        check_range("train_freq", self.train_freq, 1, integer=True)
+        check_range("gradient_steps", self.gradient_steps, 0, integer=True)
+        check_range("target_update_interval", self.target_update_interval, 1, integer=True)
+        check_range("exploration_fraction", self.exploration_fraction, 0, 1)
+        check_range("exploration_initial_eps", self.exploration_initial_eps, 0, 1)
+        check_range("exploration_final_eps", self.exploration_final_eps, 0, 1)
+        check_range("max_grad_norm", self.max_grad_norm, 0)
+        object.__setattr__(self, "net_arch", check_net_arch(self.net_arch))
+        check_choice("torso", self.torso, ("auto", "mlp", "conv"))
+        check_range("num_envs", self.num_envs, 1, integer=True)
+        check_choice("loss", self.loss, ("huber", "mse"))
+        for name in ("double", "dueling", "prioritized", "distributional"):
+            check_bool(name, getattr(self, name))
+        check_range("n_step", self.n_step, 1, integer=True)
+        check_range("prioritized_alpha", self.prioritized_alpha, 0)
+        check_range("prioritized_beta0", self.prioritized_beta0, 0, 1)
+        check_range("prioritized_eps", self.prioritized_eps, 0, low_open=True)
+        check_range("num_atoms", self.num_atoms, 2, integer=True)
+        check_range("v_min", self.v_min)
+        check_range("v_max", self.v_max)
+        if self.v_max <= self.v_min:
+            raise QLearnError(f"v_max must be greater than v_min ({self.v_min}), got {self.v_max}.")
+        if self.num_envs > self.buffer_size:
+            raise QLearnError(f"buffer_size must be at least num_envs ({self.num_envs}), got {self.buffer_size}.")
+
+
+class ReplayItem(NamedTuple):
+    """One (possibly n-step) transition as stored in the buffer."""
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array  # the (n-step) discounted return
+    discount: jax.Array  # γ^m·(1 - terminated): 0 means no bootstrap
+    next_obs: jax.Array  # the observation to bootstrap from
+
+
+class DQNState(NamedTuple):
+    params: Any
+    target_params: Any
+    opt_state: Any
+    buffer: Any  # UniformState or PrioritizedState
+    window: Any  # the last n_step transitions per env (None when n_step == 1)
+
+
+def make_network(config: DQNConfig, env: EnvInfo) -> QNetwork:
+    conv = config.torso == "conv" or (config.torso == "auto" and len(env.obs_shape) == 3)
+    return QNetwork(
+        num_actions=env.num_actions,
+        net_arch=config.net_arch,
+        dueling=config.dueling,
+        num_atoms=config.num_atoms if config.distributional else 1,
+        conv=conv,
+        obs_ndim=len(env.obs_shape),
+    )
+
+
+def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
+    """Build the DQN agent for ``env``; ``total_steps`` (env steps per seed) sets the schedules."""
+    net = make_network(config, env)
+    num_envs = config.num_envs
+    support = jnp.linspace(config.v_min, config.v_max, config.num_atoms)
+    clip = [optax.clip_by_global_norm(config.max_grad_norm)] if config.max_grad_norm > 0 else []
+    optimizer = optax.chain(*clip, optax.adam(config.learning_rate))
+    epsilon = linear_schedule(
+        config.exploration_initial_eps,
+        config.exploration_final_eps,
+        config.exploration_fraction * total_steps,
+    )
+    beta = linear_schedule(config.prioritized_beta0, 1.0, total_steps)
+    target_every = max(config.target_update_interval // num_envs, 1)  # in vector steps, as SB3
+    buffer = per if config.prioritized else uniform
+    n = config.n_step
+
+    def q_values(params, obs):
+        out = net.apply(params, obs)
+        return jnp.sum(jax.nn.softmax(out, -1) * support, -1) if config.distributional else out
+
+    def init(key):
+        example = env.example_obs()
+        params = net.init(key, example[None])
+        item = ReplayItem(example, jnp.zeros((), jnp.int32), jnp.zeros(()), jnp.zeros(()), example)
+        window = None
+        if n > 1:
+            window = Transition(
+                jnp.zeros((n, num_envs) + env.obs_shape, env.obs_dtype),
+                jnp.zeros((n, num_envs), jnp.int32),
+                jnp.zeros((n, num_envs)),
+                jnp.zeros((n, num_envs), bool),
+                jnp.zeros((n, num_envs), bool),
+                jnp.zeros((n, num_envs) + env.obs_shape, env.obs_dtype),
+            )
+        return DQNState(params, params, optimizer.init(params), buffer.init(item, config.buffer_size), window)
+
+    def act(state, obs, key, step):
+        return epsilon_greedy(q_values(state.params, obs), key, epsilon(step * num_envs))
+
+    def loss_fn(params, target_params, batch: ReplayItem, weights):
+        if config.distributional:
+            logits = net.apply(params, jnp.concatenate([batch.obs, batch.next_obs]))  # (2B, A, K)
+            logits_tm1, logits_online_t = jnp.split(logits, 2)
+            probs_t = jax.nn.softmax(net.apply(target_params, batch.next_obs), -1)  # (B, A, K)
+            q_target_t = jnp.sum(probs_t * support, -1)
+            selector = jnp.sum(jax.nn.softmax(logits_online_t, -1) * support, -1) if config.double else q_target_t
+            a_star = jnp.argmax(selector, -1)
+            p_star = jnp.take_along_axis(probs_t, a_star[:, None, None], 1)[:, 0]  # (B, K)
+            target = jax.vmap(losses.categorical_projection, (None, 0, 0, 0))(
+                support, batch.reward, batch.discount, p_star
+            )
+            target = jax.lax.stop_gradient(target)
+            logp = jax.nn.log_softmax(jnp.take_along_axis(logits_tm1, batch.action[:, None, None], 1)[:, 0], -1)
+            per_item = -jnp.sum(target * logp, -1)  # cross-entropy; also the new priority
+            q_mean = jnp.mean(jnp.sum(jax.nn.softmax(logits_tm1, -1) * support, -1))
+            return jnp.mean(weights * per_item), (per_item, q_mean)
+        if config.double:
+            q_all = net.apply(params, jnp.concatenate([batch.obs, batch.next_obs]))
+            q_tm1, q_online_t = jnp.split(q_all, 2)
+        else:
+            q_tm1 = net.apply(params, batch.obs)
+        q_target_t = net.apply(target_params, batch.next_obs)
+        if config.double:
+            target = jax.vmap(losses.double_q_target)(batch.reward, batch.discount, q_target_t, q_online_t)
+        else:
+            target = jax.vmap(losses.q_learning_target)(batch.reward, batch.discount, q_target_t)
+        q_a = jnp.take_along_axis(q_tm1, batch.action[:, None], 1)[:, 0]
+        td = jax.lax.stop_gradient(target) - q_a
+        per_item = losses.huber_loss(td) if config.loss == "huber" else losses.squared_loss(td)
+        return jnp.mean(weights * per_item), (td, jnp.mean(q_tm1))
+
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+
+    def gradient_step(state: DQNState, key, step):
+        if config.prioritized:
+            batch, idx, weights = per.sample(state.buffer, key, config.batch_size, beta(step * num_envs))
+        else:
+            batch, idx = uniform.sample(state.buffer, key, config.batch_size)
+            weights = jnp.ones((config.batch_size,))
+        (loss, (td, q_mean)), grads = grad_fn(state.params, state.target_params, batch, weights)
+        updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
+        buf = state.buffer
+        if config.prioritized:
+            buf = per.update_priorities(buf, idx, td, config.prioritized_alpha, config.prioritized_eps)
+        return state._replace(params=params, opt_state=opt_state, buffer=buf), (loss, q_mean)
+
+    def train(state, key, step):
+        keys = jax.random.split(key, config.gradient_steps)
+        state, (loss, q_mean) = jax.lax.scan(lambda s, k: gradient_step(s, k, step), state, keys)
+        return state, jnp.mean(loss), jnp.mean(q_mean)
+
+    def store(state: DQNState, tr: Transition, step):
+        def add(buf, item):
+            return per.add(buf, item, config.prioritized_alpha) if config.prioritized else uniform.add(buf, item)
+
+        if n == 1:
+            discount = config.gamma * (1.0 - tr.terminated.astype(jnp.float32))
+            item = ReplayItem(tr.obs, tr.action, tr.reward.astype(jnp.float32), discount, tr.next_obs)
+            return state._replace(buffer=add(state.buffer, item))
+        window = jax.tree.map(lambda w, x: jnp.concatenate([w[1:], x[None].astype(w.dtype)]), state.window, tr)
+        g, disc, boot = jax.vmap(losses.n_step_transition, (1, 1, 1, 1, None))(
+            window.reward, window.terminated, window.truncated, window.next_obs, config.gamma
+        )
+        item = ReplayItem(window.obs[0], window.action[0], g, disc, boot)
+        buf = jax.lax.cond(step >= n - 1, add, lambda b, _: b, state.buffer, item)
+        return state._replace(buffer=buf, window=window)
+
+    def observe(state: DQNState, tr: Transition, key, step):
+        state = store(state, tr, step)
+        done_steps = (step + 1) * num_envs
+        update_target = (step + 1) % target_every == 0
+        target = jax.lax.cond(
+            update_target,
+            lambda: optax.incremental_update(state.params, state.target_params, config.tau),
+            lambda: state.target_params,
+        )
+        state = state._replace(target_params=target)
+        train_now = jnp.logical_and(
+            (step + 1) % config.train_freq == 0,
+            # step-only conditions keep this a real branch under vmap over seeds (the buffer
+            # holds items from vector step n_step - 1 on)
+            jnp.logical_and(done_steps > config.learning_starts, step >= n - 1),
+        )
+        if config.gradient_steps == 0:
+            train_now = jnp.zeros((), bool)
+        state, loss, q_mean = jax.lax.cond(
+            train_now,
+            lambda s: train(s, key, step),
+            lambda s: (s, jnp.zeros(()), jnp.zeros(())),
+            state,
+        )
+        return state, {"loss": loss, "q_mean": q_mean, "trained": train_now.astype(jnp.float32)}
+
+    return DeepAgent(init, act, observe, q_values, lambda s: s.params, epsilon)

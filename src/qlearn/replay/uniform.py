@@ -1,0 +1,61 @@
+"""A uniform replay buffer: a ring of fixed capacity over any pytree of items.
+
+Pure functions over :class:`UniformState`; every function jits and vmaps. ``add`` inserts a
+batch of items (one per parallel env) at once; when the ring is full the oldest items are
+overwritten (wrap-around). Sampling is uniform with replacement over the items stored so far.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from qlearn.errors import check_range
+
+
+class UniformState(NamedTuple):
+    storage: Any  # pytree, each leaf (capacity, ...)
+    position: jax.Array  # next slot to write, int32
+    size: jax.Array  # items stored, int32 (≤ capacity)
+
+
+def init(example_item: Any, capacity: int) -> UniformState:
+    """An empty buffer for items shaped like ``example_item`` (one unbatched item)."""
+    capacity = check_range("buffer_size", capacity, 1, integer=True)
+    storage = jax.tree.map(lambda x: jnp.zeros((capacity,) + jnp.shape(x), jnp.asarray(x).dtype), example_item)
+    return UniformState(storage, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+
+
+def capacity_of(state: UniformState) -> int:
+    return jax.tree.leaves(state.storage)[0].shape[0]
+
+
+def write_indices(state: UniformState, batch: int) -> jax.Array:
+    """The slots the next ``add`` of ``batch`` items writes to (wrapping around)."""
+    return (state.position + jnp.arange(batch, dtype=jnp.int32)) % capacity_of(state)
+
+
+def add(state: UniformState, items: Any) -> UniformState:
+    """Insert a batch of items (leading axis = batch); batch must not exceed the capacity."""
+    batch = jax.tree.leaves(items)[0].shape[0]
+    capacity = capacity_of(state)
+    idx = write_indices(state, batch)
+    storage = jax.tree.map(lambda s, x: s.at[idx].set(x.astype(s.dtype)), state.storage, items)
+    return UniformState(
+        storage,
+        ((state.position + batch) % capacity).astype(jnp.int32),
+        jnp.minimum(state.size + batch, capacity).astype(jnp.int32),
+    )
+
+
+def can_sample(state: UniformState, batch_size: int) -> jax.Array:
+    """True once the buffer holds at least ``batch_size`` items."""
+    return state.size >= batch_size
+
+
+def sample(state: UniformState, key: jax.Array, batch_size: int) -> tuple[Any, jax.Array]:
+    """``batch_size`` items drawn uniformly with replacement, and their slot indices."""
+    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(state.size, 1))
+    return jax.tree.map(lambda s: s[idx], state.storage), idx

@@ -1,0 +1,605 @@
+"""Training deep Q-agents: the jitted driver, the trainer, ``train_deep`` and :class:`DeepRun`.
+
+For a JAX env (a gymnax name such as ``"CartPole-v1"`` or a MinAtar game) a whole chunk of
+training — acting, env steps, storing, learning, target updates — is one ``lax.scan``, and
+``jit(vmap(chunk))`` trains every seed in one compiled program. Gymnasium envs
+(``"gymnasium:CartPole-v1"`` or a ``gymnasium.Env`` object) go through the host loop in
+``qlearn.train.host`` with the same agent functions.
+
+Randomness: seed ``i`` of ``seeds`` uses key ``i`` of ``jax.random.split(PRNGKey(seed), seeds)``;
+chunk ``c`` draws from ``fold_in(run_key, c)``, so a run restored from a checkpoint continues
+bit for bit (JAX envs) and different seeds are different runs.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qlearn.agents.deep import AGENT_BUILDERS
+from qlearn.agents.deep.common import DeepAgent, EnvInfo, Transition, config_dict
+from qlearn.agents.registry import get_algo
+from qlearn.envs import jax_envs
+from qlearn.errors import QLearnError, check_range, unknown_name
+from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
+
+DEFAULT_CHUNK_STEPS = 10_000
+
+
+# ----------------------------------------------------------------------------------------------
+# configuration
+
+
+def make_config(algo: str, hyperparameters: dict[str, Any]) -> Any:
+    """The algorithm's Config from keyword hyperparameters (RL Zoo spellings accepted)."""
+    entry = get_algo(algo)
+    if entry.kind != "deep":
+        raise QLearnError(f"algo '{algo}' is a {entry.kind} algorithm, not a deep one.")
+    hp = dict(hyperparameters)
+    hp.pop("policy", None)  # RL Zoo: "MlpPolicy" / "CnnPolicy"; the torso follows the observation
+    if "n_envs" in hp:
+        hp["num_envs"] = hp.pop("n_envs")
+    policy_kwargs = hp.pop("policy_kwargs", None)
+    if policy_kwargs is not None:
+        hp.update(_parse_policy_kwargs(policy_kwargs))
+    names = [f.name for f in fields(entry.config_cls)]
+    for key in hp:
+        if key not in names:
+            raise unknown_name(f"hyperparameter of {algo}", key, names)
+    if isinstance(hp.get("net_arch"), list):
+        hp["net_arch"] = tuple(hp["net_arch"])
+    try:
+        return entry.config_cls(**hp)
+    except TypeError as e:  # pragma: no cover - guarded by the name check above
+        raise QLearnError(f"bad hyperparameters for {algo}: {e}.") from None
+
+
+def _parse_policy_kwargs(value: Any) -> dict[str, Any]:
+    """RL Zoo writes ``policy_kwargs: "dict(net_arch=[256, 256])"``; only net_arch is used."""
+    if isinstance(value, str):
+        try:
+            node = ast.parse(value, mode="eval").body
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "dict" and not node.args:
+                value = {kw.arg: ast.literal_eval(kw.value) for kw in node.keywords}
+            else:
+                value = ast.literal_eval(value)
+        except (SyntaxError, ValueError):
+            raise QLearnError(f"policy_kwargs must be a dict such as dict(net_arch=[64, 64]), got {value!r}.") from None
+    if not isinstance(value, dict):
+        raise QLearnError(f"policy_kwargs must be a dict such as dict(net_arch=[64, 64]), got {value!r}.")
+    extra = set(value) - {"net_arch"}
+    if extra:
+        raise QLearnError(f"policy_kwargs supports only net_arch, got {sorted(extra)}.")
+    return {"net_arch": tuple(value["net_arch"])} if "net_arch" in value else {}
+
+
+def build_agent(algo: str, config: Any, info: EnvInfo, total_env_steps: int) -> DeepAgent:
+    return AGENT_BUILDERS[algo](config, info, total_env_steps)
+
+
+# ----------------------------------------------------------------------------------------------
+# the jitted driver
+
+
+class DriverCarry(NamedTuple):
+    agent: Any
+    env_state: Any
+    obs: jax.Array  # (num_envs, ...)
+    episode_return: jax.Array  # (num_envs,) running return of the current episodes
+    episode_length: jax.Array  # (num_envs,)
+
+
+def _chunk_summary(outs: dict, agent: DeepAgent, step_end: jax.Array, num_envs: int, params) -> dict:
+    trained = outs["trained"]
+    count = jnp.sum(trained)
+    mean = lambda x: jnp.where(count > 0, jnp.sum(x * trained) / jnp.maximum(count, 1), jnp.nan)  # noqa: E731
+    finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+    return {
+        "loss": mean(outs["loss"]),
+        "q_mean": mean(outs["q_mean"]),
+        "gradient_rounds": count,
+        "epsilon": agent.epsilon(step_end * num_envs),
+        "finite": jnp.logical_and(finite, jnp.all(jnp.isfinite(outs["loss"]))),
+        "done": outs["done"],
+        "episode_return": outs["episode_return"],
+        "episode_length": outs["episode_length"],
+    }
+
+
+def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int):
+    """``init(seed_keys) -> carry`` and ``run(carry, run_keys, chunk_index, start_step, length)``,
+    both over a leading seed axis."""
+
+    def init_one(key):
+        k_agent, k_env = jax.random.split(key)
+        obs, env_state = jax.vmap(env.reset, (0, None))(jax.random.split(k_env, num_envs), env_params)
+        zeros = jnp.zeros((num_envs,), jnp.float32)
+        return DriverCarry(agent.init(k_agent), env_state, obs, zeros, jnp.zeros((num_envs,), jnp.int32))
+
+    def chunk_one(carry: DriverCarry, run_key, chunk_index, start_step, length):
+        keys = jax.random.split(jax.random.fold_in(run_key, chunk_index), (length, 3))
+
+        def body(c: DriverCarry, xs):
+            k, step = xs
+            action = agent.act(c.agent, c.obs, k[0], step)
+            obs, env_state, reward, terminated, truncated, info = jax.vmap(env.step, (0, 0, 0, None))(
+                jax.random.split(k[1], num_envs), c.env_state, action, env_params
+            )
+            reward = reward.astype(jnp.float32)
+            tr = Transition(c.obs, action, reward, terminated, truncated, info["final_observation"])
+            agent_state, metrics = agent.observe(c.agent, tr, k[2], step)
+            done = jnp.logical_or(terminated, truncated)
+            ret = c.episode_return + reward
+            length_ = c.episode_length + 1
+            out = dict(metrics, done=done, episode_return=ret, episode_length=length_)
+            new = DriverCarry(
+                agent_state, env_state, obs, jnp.where(done, 0.0, ret), jnp.where(done, 0, length_)
+            )
+            return new, out
+
+        steps = start_step + jnp.arange(length)
+        carry, outs = jax.lax.scan(body, carry, (keys, steps))
+        return carry, _chunk_summary(outs, agent, start_step + length, num_envs, agent.params(carry.agent))
+
+    init = jax.jit(jax.vmap(init_one))
+    run = jax.jit(jax.vmap(chunk_one, in_axes=(0, 0, None, None, None)), static_argnums=(4,))
+    return init, run
+
+
+def make_greedy_evaluator(agent: DeepAgent, env: Any, env_params: Any, max_steps: int):
+    """``evaluate(params_per_seed, key, episodes) -> (seeds, episodes)`` greedy returns (jitted)."""
+
+    def episode(params, key):
+        k_reset, k_steps = jax.random.split(key)
+        obs, state = env.reset(k_reset, env_params)
+
+        def body(c, k):
+            obs, state, ret, alive = c
+            action = jnp.argmax(agent.q_values(params, obs[None])[0]).astype(jnp.int32)
+            obs, state, reward, terminated, truncated, _ = env.step(k, state, action, env_params)
+            ret = ret + jnp.where(alive, reward, 0.0)
+            alive = jnp.logical_and(alive, jnp.logical_not(jnp.logical_or(terminated, truncated)))
+            return (obs, state, ret, alive), None
+
+        init = (obs, state, jnp.zeros(()), jnp.ones((), bool))
+        (_, _, ret, _), _ = jax.lax.scan(body, init, jax.random.split(k_steps, max_steps))
+        return ret
+
+    def per_seed(params, key, episodes):
+        return jax.vmap(episode, (None, 0))(params, jax.random.split(key, episodes))
+
+    return jax.jit(jax.vmap(per_seed, (0, 0, None)), static_argnums=(2,))
+
+
+# ----------------------------------------------------------------------------------------------
+# env resolution
+
+
+@dataclass
+class EnvHandle:
+    kind: str  # "jax" or "gymnasium"
+    spec: str | None  # a name that rebuilds it ("CartPole-v1", "gymnasium:CartPole-v1"), None for objects
+    info: EnvInfo
+    jax_env: Any = None
+    jax_params: Any = None
+    gym_env: Any = None  # the gymnasium.Env object, when one was given
+
+
+def resolve_env(env: Any) -> EnvHandle:
+    if isinstance(env, EnvHandle):
+        return env
+    if isinstance(env, str):
+        if env.startswith("gymnasium:"):
+            from qlearn.train import host
+
+            gym_id = env[len("gymnasium:"):]
+            return EnvHandle("gymnasium", env, host.env_info(host.make_single(gym_id, None)))
+        jenv, params = jax_envs.make_jax_env(env)
+        return EnvHandle("jax", env, jax_envs.env_info(jenv, params), jenv, params)
+    try:
+        import gymnasium
+    except ImportError:  # pragma: no cover
+        gymnasium = None
+    if gymnasium is not None and isinstance(env, gymnasium.Env):
+        from qlearn.train import host
+
+        return EnvHandle("gymnasium", None, host.env_info(env), gym_env=env)
+    raise QLearnError(
+        "env must be a JAX env name such as 'CartPole-v1', 'gymnasium:ID' or a gymnasium.Env, "
+        f"got {type(env).__name__}."
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# the trainer
+
+
+def _float(x: Any) -> float | None:
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+class DeepTrainer:
+    """Chunked training of a deep agent over ``seeds`` seeds.
+
+    ``run_chunk() -> dict`` runs one chunk (``chunk_steps`` env steps per seed) and returns its
+    metrics; ``done``; ``step`` (env steps per seed so far); ``checkpoint(dir)``;
+    ``DeepTrainer.restore(dir, env=None)``; ``result() -> DeepRun``; ``train()`` runs to the end.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        algo: str = "dqn",
+        *,
+        steps: int | None = None,
+        seeds: int = 1,
+        seed: int = 0,
+        callback: Callable[[Any, dict], Any] | None = None,
+        chunk_steps: int | None = None,
+        **hyperparameters: Any,
+    ) -> None:
+        if steps is None:
+            steps = hyperparameters.pop("n_timesteps", None)
+        else:
+            hyperparameters.pop("n_timesteps", None)
+        if steps is None:
+            raise QLearnError("steps must be given for deep algorithms (env steps per seed), got None.")
+        self.steps = check_range("steps", steps, 1, integer=True)
+        self.seeds = check_range("seeds", seeds, 1, integer=True)
+        self.seed = check_range("seed", seed, 0, integer=True)
+        chunk_steps = DEFAULT_CHUNK_STEPS if chunk_steps is None else chunk_steps
+        self.chunk_steps = check_range("chunk_steps", chunk_steps, 1, integer=True)
+        if callback is not None and not callable(callback):
+            raise QLearnError(f"callback must be callable or None, got {callback!r}.")
+        self.callback = callback
+        self.algo = algo
+        self.config = make_config(algo, hyperparameters)
+        self.env = resolve_env(env)
+        self.num_envs = self.config.num_envs
+        self.total_vec_steps = -(-self.steps // self.num_envs)
+        self.agent = build_agent(algo, self.config, self.env.info, self.total_vec_steps * self.num_envs)
+        self.vec_chunk = max(self.chunk_steps // self.num_envs, 1)
+        self.vec_step = 0
+        self.chunk_index = 0
+        self.metrics: list[dict] = []
+        self._returns: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
+        self._lengths: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
+        self.wall_seconds = 0.0
+        self.stopped = False
+        seed_keys = jax.random.split(jax.random.PRNGKey(self.seed), self.seeds)
+        init_keys, self.run_keys = jax.vmap(lambda k: tuple(jax.random.split(k)))(seed_keys)
+        if self.env.kind == "jax":
+            self._init, self._run = make_jax_driver(self.agent, self.env.jax_env, self.env.jax_params, self.num_envs)
+            self.carry = self._init(init_keys)
+            self.host = None
+        else:
+            from qlearn.train.host import HostDriver
+
+            self.host = HostDriver(self.agent, self.env, self.seeds, self.num_envs, self.seed)
+            self.carry = self.host.init(init_keys)
+
+    # -- progress ------------------------------------------------------------------------------
+    @property
+    def step(self) -> int:
+        """Env steps per seed done so far."""
+        return self.vec_step * self.num_envs
+
+    @property
+    def done(self) -> bool:
+        return self.stopped or self.vec_step >= self.total_vec_steps
+
+    def run_chunk(self) -> dict:
+        if self.done:
+            raise QLearnError(f"training is finished ({self.step} of {self.steps} steps); nothing left to run.")
+        start = time.perf_counter()
+        length = min(self.vec_chunk, self.total_vec_steps - self.vec_step)
+        if self.host is None:
+            carry, summary = self._run(self.carry, self.run_keys, self.chunk_index, self.vec_step, length)
+            summary = jax.device_get(summary)
+        else:
+            carry, summary = self.host.run(self.carry, self.run_keys, self.chunk_index, self.vec_step, length)
+        if not bool(np.all(summary["finite"])):
+            bad = [i for i in range(self.seeds) if not summary["finite"][i]]
+            raise QLearnError(
+                f"training diverged between env steps {self.step} and {(self.vec_step + length) * self.num_envs}: "
+                f"the loss or the network weights became NaN or infinite (seed index {bad[0]}); "
+                "lower learning_rate or set max_grad_norm."
+            )
+        self.carry = carry
+        self.vec_step += length
+        self.chunk_index += 1
+        chunk_returns = []
+        for s in range(self.seeds):
+            done = np.asarray(summary["done"][s])
+            self._returns[s].append(np.asarray(summary["episode_return"][s])[done])
+            self._lengths[s].append(np.asarray(summary["episode_length"][s])[done])
+            chunk_returns.append(self._returns[s][-1])
+        self.wall_seconds += time.perf_counter() - start
+        all_returns = np.concatenate(chunk_returns) if chunk_returns else np.zeros(0)
+        metrics = {
+            "chunk": self.chunk_index - 1,
+            "step": self.step,
+            "loss": _float(np.nanmean(summary["loss"])) if np.any(np.isfinite(summary["loss"])) else None,
+            "q_mean": _float(np.nanmean(summary["q_mean"])) if np.any(np.isfinite(summary["q_mean"])) else None,
+            "epsilon": _float(np.mean(summary["epsilon"])),
+            "episodes": int(all_returns.size),
+            "return_mean": _float(all_returns.mean()) if all_returns.size else None,
+            "return_per_seed": [_float(r.mean()) if r.size else None for r in chunk_returns],
+            "loss_per_seed": [_float(x) for x in summary["loss"]],
+            "wall_seconds": self.wall_seconds,
+        }
+        self.metrics.append(metrics)
+        if self.callback is not None and self.callback(self, metrics) is False:
+            self.stopped = True
+        return metrics
+
+    def train(self) -> DeepRun:
+        while not self.done:
+            self.run_chunk()
+        return self.result()
+
+    # -- results -------------------------------------------------------------------------------
+    def episode_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rets = [np.concatenate(r) if r else np.zeros(0, np.float32) for r in self._returns]
+        lens = [np.concatenate(x) if x else np.zeros(0, np.int32) for x in self._lengths]
+        counts = np.array([r.size for r in rets], np.int64)
+        width = int(counts.max()) if counts.size else 0
+        R = np.full((self.seeds, width), np.nan, np.float32)
+        L = np.full((self.seeds, width), -1, np.int64)
+        for s in range(self.seeds):
+            R[s, : counts[s]] = rets[s]
+            L[s, : counts[s]] = lens[s]
+        return R, L, counts
+
+    def result(self) -> DeepRun:
+        R, L, counts = self.episode_arrays()
+        params = jax.device_get(self.agent.params(self.carry.agent))
+        return DeepRun(
+            algo=self.algo,
+            config=config_dict(self.config),
+            env=self.env.spec,
+            env_info=self.env.info,
+            seeds=self.seeds,
+            seed=self.seed,
+            steps=self.step,
+            params=params,
+            episode_returns=R,
+            episode_lengths=L,
+            num_episodes=counts,
+            metrics=list(self.metrics),
+            wall_seconds=self.wall_seconds,
+            _env_handle=self.env,
+        )
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def _meta(self) -> dict:
+        return {
+            "kind": "deep",
+            "content": "trainer",
+            "algo": self.algo,
+            "config": config_dict(self.config),
+            "env": self.env.spec,
+            "driver": self.env.kind,
+            "env_info": _info_json(self.env.info),
+            "seeds": self.seeds,
+            "seed": self.seed,
+            "steps": self.steps,
+            "step": self.step,
+            "vec_step": self.vec_step,
+            "chunk_index": self.chunk_index,
+            "chunk_steps": self.chunk_steps,
+            "metrics": self.metrics,
+            "wall_seconds": self.wall_seconds,
+        }
+
+    def checkpoint(self, directory) -> None:
+        """Save everything needed to resume: params, optimizer state, target params, replay buffer,
+        env state (JAX envs), RNG keys, step and the episodes so far."""
+        R, L, counts = self.episode_arrays()
+        carry = self.carry if self.host is None else self.carry.agent
+        arrays = flatten_tree(carry, "carry/")
+        arrays.update({"run_keys": np.asarray(self.run_keys), "returns": R, "lengths": L, "counts": counts})
+        save_checkpoint(directory, self._meta(), arrays)
+
+    @classmethod
+    def restore(cls, directory, env: Any = None, callback=None) -> DeepTrainer:
+        """Rebuild a trainer from :meth:`checkpoint`; pass ``env`` when it was an object."""
+        meta, arrays = load_checkpoint(directory)
+        if meta.get("kind") != "deep" or meta.get("content") != "trainer":
+            raise QLearnError(f"'{directory}' holds no deep-training checkpoint.")
+        if env is None:
+            env = meta["env"]
+            if env is None:
+                raise QLearnError("this checkpoint was trained on a gymnasium.Env object; pass env= to restore it.")
+        hp = dict(meta["config"])
+        trainer = cls(
+            env, meta["algo"], steps=meta["steps"], seeds=meta["seeds"], seed=meta["seed"],
+            callback=callback, chunk_steps=meta["chunk_steps"], **hp,
+        )
+        if trainer.host is None:
+            trainer.carry = jax.tree.map(jnp.asarray, unflatten_tree(trainer.carry, arrays, "carry/"))
+        else:
+            agent = jax.tree.map(jnp.asarray, unflatten_tree(trainer.carry.agent, arrays, "carry/"))
+            trainer.carry = trainer.carry._replace(agent=agent)
+        trainer.run_keys = jnp.asarray(arrays["run_keys"])
+        trainer.vec_step = int(meta["vec_step"])
+        trainer.chunk_index = int(meta["chunk_index"])
+        trainer.metrics = list(meta["metrics"])
+        trainer.wall_seconds = float(meta["wall_seconds"])
+        for s in range(trainer.seeds):
+            n = int(arrays["counts"][s])
+            trainer._returns[s] = [arrays["returns"][s, :n]]
+            trainer._lengths[s] = [arrays["lengths"][s, :n]]
+        return trainer
+
+
+def _info_json(info: EnvInfo) -> dict:
+    return {"obs_shape": list(info.obs_shape), "obs_dtype": info.obs_dtype, "num_actions": info.num_actions}
+
+
+def _info_from_json(d: dict) -> EnvInfo:
+    return EnvInfo(tuple(d["obs_shape"]), d["obs_dtype"], int(d["num_actions"]))
+
+
+# ----------------------------------------------------------------------------------------------
+# the result
+
+
+@dataclass
+class DeepRun:
+    """The result of deep training: network params per seed, episodes, metrics.
+
+    ``params`` is the online network's parameter pytree with a leading seed axis (numpy);
+    ``episode_returns`` / ``episode_lengths`` are (seeds, E) padded with NaN / -1;
+    ``metrics`` has one dict per chunk (step, loss, q_mean, epsilon, episodes, return_mean, ...).
+    """
+
+    algo: str
+    config: dict
+    env: str | None
+    env_info: EnvInfo
+    seeds: int
+    seed: int
+    steps: int
+    params: Any
+    episode_returns: np.ndarray
+    episode_lengths: np.ndarray
+    num_episodes: np.ndarray
+    metrics: list = field(default_factory=list)
+    wall_seconds: float = 0.0
+    _env_handle: Any = field(default=None, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    kind = "deep"
+
+    # -- acting --------------------------------------------------------------------------------
+    def _agent(self) -> DeepAgent:
+        if "agent" not in self._cache:
+            config = make_config(self.algo, self.config)
+            self._cache["agent"] = build_agent(self.algo, config, self.env_info, max(self.steps, 1))
+        return self._cache["agent"]
+
+    def _seed_params(self, seed_index: int):
+        seed_index = check_range("seed_index", seed_index, 0, self.seeds - 1, integer=True)
+        return jax.tree.map(lambda x: x[seed_index], self.params)
+
+    def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
+        """Q-values for one observation (actions,) or a batch (batch, actions)."""
+        obs = np.asarray(obs, dtype=self.env_info.obs_dtype)
+        shape = self.env_info.obs_shape
+        if obs.shape == shape:
+            single = True
+            obs = obs[None]
+        elif obs.shape[1:] == shape:
+            single = False
+        else:
+            raise QLearnError(
+                f"obs must have shape {shape} or (batch, {', '.join(map(str, shape))}), got {obs.shape}."
+            )
+        if "q_fn" not in self._cache:
+            self._cache["q_fn"] = jax.jit(self._agent().q_values)
+        q = np.asarray(self._cache["q_fn"](self._seed_params(seed_index), obs))
+        return q[0] if single else q
+
+    def predict(self, obs: Any, seed_index: int = 0) -> Any:
+        """Greedy action for one observation (an int) or a batch (an int array)."""
+        q = self.q_values(obs, seed_index)
+        a = np.argmax(q, axis=-1)
+        return int(a) if a.ndim == 0 else a
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def evaluate(self, episodes: int = 20, seed: int | None = None) -> np.ndarray:
+        """Greedy returns, shape (seeds, episodes) numpy."""
+        return evaluate_deep(self, episodes, seed=seed)
+
+    # -- saving --------------------------------------------------------------------------------
+    def save(self, directory) -> None:
+        meta = {
+            "kind": "deep",
+            "content": "run",
+            "algo": self.algo,
+            "config": self.config,
+            "env": self.env,
+            "env_info": _info_json(self.env_info),
+            "seeds": self.seeds,
+            "seed": self.seed,
+            "steps": self.steps,
+            "step": self.steps,
+            "metrics": self.metrics,
+            "wall_seconds": self.wall_seconds,
+        }
+        arrays = flatten_tree(self.params, "params/")
+        arrays.update(
+            {"returns": self.episode_returns, "lengths": self.episode_lengths, "counts": self.num_episodes}
+        )
+        save_checkpoint(directory, meta, arrays)
+
+
+def load_deep(directory, env: Any = None) -> DeepRun:
+    """Load a :class:`DeepRun` saved by ``DeepRun.save`` or a ``DeepTrainer.checkpoint``."""
+    meta, arrays = load_checkpoint(directory)
+    if meta.get("kind") != "deep":
+        raise QLearnError(f"'{directory}' holds a {meta.get('kind')!r} checkpoint, not a deep run.")
+    if meta.get("content") == "trainer":
+        return DeepTrainer.restore(directory, env=env).result()
+    run = DeepRun(
+        algo=meta["algo"], config=meta["config"], env=meta["env"], env_info=_info_from_json(meta["env_info"]),
+        seeds=int(meta["seeds"]), seed=int(meta["seed"]), steps=int(meta["steps"]), params=None,
+        episode_returns=arrays["returns"], episode_lengths=arrays["lengths"], num_episodes=arrays["counts"],
+        metrics=list(meta["metrics"]), wall_seconds=float(meta["wall_seconds"]),
+    )
+    agent = run._agent()
+    template = jax.vmap(lambda k: agent.params(agent.init(k)))(jax.random.split(jax.random.PRNGKey(0), run.seeds))
+    run.params = unflatten_tree(jax.device_get(template), arrays, "params/")
+    if env is not None:
+        run._env_handle = resolve_env(env)
+    return run
+
+
+def evaluate_deep(run: DeepRun, episodes: int = 20, seed: int | None = None) -> np.ndarray:
+    """Greedy returns of every seed's network: numpy (seeds, episodes)."""
+    episodes = check_range("episodes", episodes, 1, integer=True)
+    eval_seed = run.seed + 1_000_003 if seed is None else check_range("seed", seed, 0, integer=True)
+    handle = run._env_handle
+    if handle is None:
+        if run.env is None:
+            raise QLearnError("this run was trained on a gymnasium.Env object; load it with env= to evaluate it.")
+        handle = run._env_handle = resolve_env(run.env)
+    if handle.kind == "jax":
+        key = ("evaluator", episodes)
+        if key not in run._cache:
+            max_steps = int(getattr(handle.jax_params, "max_steps_in_episode", 1000))
+            run._cache[key] = make_greedy_evaluator(run._agent(), handle.jax_env, handle.jax_params, max_steps)
+        keys = jax.random.split(jax.random.PRNGKey(eval_seed), run.seeds)
+        return np.asarray(run._cache[key](run.params, keys, episodes))
+    from qlearn.train.host import evaluate_gymnasium
+
+    return evaluate_gymnasium(run, handle, episodes, eval_seed)
+
+
+def train_deep(
+    env: Any,
+    algo: str = "dqn",
+    *,
+    steps: int | None = None,
+    seeds: int = 1,
+    seed: int = 0,
+    callback: Callable[[Any, dict], Any] | None = None,
+    chunk_steps: int | None = None,
+    **hyperparameters: Any,
+) -> DeepRun:
+    """Train a deep Q-agent; see the module docstring. Returns a :class:`DeepRun`."""
+    trainer = DeepTrainer(
+        env, algo, steps=steps, seeds=seeds, seed=seed, callback=callback, chunk_steps=chunk_steps,
+        **hyperparameters,
+    )
+    return trainer.train()

@@ -1,0 +1,192 @@
+"""The host driver: the same deep-agent functions, jitted, stepped from Python against Gymnasium.
+
+All seeds share one ``gymnasium.vector.SyncVectorEnv`` of ``seeds × num_envs`` copies, created
+with ``autoreset_mode=SAME_STEP`` explicitly: when a sub-env's episode ends, ``step`` returns
+the first observation of the next episode and puts the true final observation in
+``info["final_obs"]``. We store the transition with that final observation as ``next_obs``
+(so every step is a real transition, as in the jitted driver), and keep ``terminated`` (no
+bootstrap) apart from ``truncated`` (a time limit: bootstrap from the final observation).
+
+One jitted call per vector step first lets the agent observe the transition just made, then
+picks the next actions, for every seed at once (``vmap``).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qlearn.agents.deep.common import DeepAgent, EnvInfo, Transition
+from qlearn.errors import QLearnError
+
+MAX_EVAL_STEPS = 100_000
+
+
+def _gym():
+    import gymnasium
+
+    return gymnasium
+
+
+def make_single(gym_id: str, kwargs: dict | None = None):
+    gym = _gym()
+    try:
+        return gym.make(gym_id, **(kwargs or {}))
+    except gym.error.Error as e:
+        raise QLearnError(f"cannot make Gymnasium env '{gym_id}': {e}") from None
+
+
+def env_info(env: Any) -> EnvInfo:
+    gym = _gym()
+    space = env.action_space
+    if not isinstance(space, gym.spaces.Discrete):
+        raise QLearnError(f"deep Q-learning needs a Discrete action space, got {space}.")
+    obs_space = env.observation_space
+    if not isinstance(obs_space, gym.spaces.Box):
+        raise QLearnError(f"deep Q-learning needs a Box observation space, got {obs_space}.")
+    dtype = "float32" if np.dtype(obs_space.dtype).kind == "f" else str(np.dtype(obs_space.dtype))
+    return EnvInfo(tuple(obs_space.shape), dtype, int(space.n))
+
+
+def make_vector(handle: Any, n: int):
+    """A SyncVectorEnv of ``n`` copies with SAME_STEP autoreset."""
+    gym = _gym()
+    mode = gym.vector.AutoresetMode.SAME_STEP
+    if handle.gym_env is None:
+        gym_id = handle.spec[len("gymnasium:"):]
+        fns = [lambda: make_single(gym_id)] * n
+    else:
+        base = handle.gym_env
+        fns = [lambda: base] + [lambda: copy.deepcopy(base)] * (n - 1)
+    return gym.vector.SyncVectorEnv(fns, autoreset_mode=mode)
+
+
+class HostCarry(NamedTuple):
+    agent: Any  # agent states, leading seed axis
+    obs: np.ndarray  # (seeds, num_envs, ...)
+    episode_return: np.ndarray  # (seeds, num_envs)
+    episode_length: np.ndarray
+
+
+def _step_key(run_key, chunk_index, t):
+    return jax.random.fold_in(jax.random.fold_in(run_key, chunk_index), t)
+
+
+class HostDriver:
+    def __init__(self, agent: DeepAgent, handle: Any, seeds: int, num_envs: int, seed: int) -> None:
+        self.agent, self.handle, self.seeds, self.num_envs, self.seed = agent, handle, seeds, num_envs, seed
+        self.info: EnvInfo = handle.info
+        self.venv = make_vector(handle, seeds * num_envs)
+
+        def act_one(state, obs, run_key, chunk_index, t, step):
+            k_act = jax.random.split(_step_key(run_key, chunk_index, t))[0]
+            return agent.act(state, obs, k_act, step)
+
+        def observe_act_one(state, tr, next_obs, acc, run_key, chunk_index, t, step):
+            k_obs = jax.random.split(_step_key(run_key, chunk_index, t))[1]
+            state, m = agent.observe(state, tr, k_obs, step)
+            k_act = jax.random.split(_step_key(run_key, chunk_index, t + 1))[0]
+            action = agent.act(state, next_obs, k_act, step + 1)
+            acc = {
+                "loss": acc["loss"] + m["loss"] * m["trained"],
+                "q_mean": acc["q_mean"] + m["q_mean"] * m["trained"],
+                "trained": acc["trained"] + m["trained"],
+                "finite": jnp.logical_and(acc["finite"], jnp.isfinite(m["loss"])),
+            }
+            return state, action, acc
+
+        self._init = jax.jit(jax.vmap(agent.init))
+        self._act = jax.jit(jax.vmap(act_one, in_axes=(0, 0, 0, None, None, None)))
+        self._observe_act = jax.jit(
+            jax.vmap(observe_act_one, in_axes=(0, 0, 0, 0, 0, None, None, None)), donate_argnums=(0,)
+        )
+        self._finite = jax.jit(
+            jax.vmap(lambda p: jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)])))
+        )
+
+    def _shape(self, x: np.ndarray) -> np.ndarray:
+        return x.reshape((self.seeds, self.num_envs) + x.shape[1:])
+
+    def init(self, init_keys) -> HostCarry:
+        obs, _ = self.venv.reset(seed=self.seed)
+        obs = self._shape(np.asarray(obs, self.info.obs_dtype))
+        zeros = np.zeros((self.seeds, self.num_envs), np.float32)
+        return HostCarry(self._init(init_keys), obs, zeros, zeros.astype(np.int64))
+
+    def run(self, carry: HostCarry, run_keys, chunk_index: int, start_step: int, length: int):
+        S, E = self.seeds, self.num_envs
+        dtype = self.info.obs_dtype
+        state, obs = carry.agent, carry.obs
+        ep_ret, ep_len = carry.episode_return.copy(), carry.episode_length.copy()
+        dones = np.zeros((S, length, E), bool)
+        rets = np.zeros((S, length, E), np.float32)
+        lens = np.zeros((S, length, E), np.int64)
+        zeros = jnp.zeros((S,))
+        acc = {"loss": zeros, "q_mean": zeros, "trained": zeros, "finite": jnp.ones((S,), bool)}
+        action = np.asarray(self._act(state, obs, run_keys, chunk_index, 0, start_step))
+        for t in range(length):
+            next_obs, reward, terminated, truncated, info = self.venv.step(action.reshape(-1))
+            next_obs = np.asarray(next_obs, dtype)
+            done = np.logical_or(terminated, truncated)
+            final_obs = next_obs.copy()
+            if done.any():
+                for i in np.flatnonzero(done):
+                    final_obs[i] = np.asarray(info["final_obs"][i], dtype)
+            reward = np.asarray(reward, np.float32)
+            tr = Transition(
+                obs, action, self._shape(reward), self._shape(np.asarray(terminated)),
+                self._shape(np.asarray(truncated)), self._shape(final_obs),
+            )
+            obs = self._shape(next_obs)
+            state, action_j, acc = self._observe_act(
+                state, tr, obs, acc, run_keys, chunk_index, t, start_step + t
+            )
+            r = self._shape(reward)
+            d = self._shape(done)
+            ep_ret += r
+            ep_len += 1
+            dones[:, t], rets[:, t], lens[:, t] = d, ep_ret, ep_len
+            ep_ret[d] = 0.0
+            ep_len[d] = 0
+            action = np.asarray(action_j)
+        acc = jax.device_get(acc)
+        count = acc["trained"]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            loss = np.where(count > 0, acc["loss"] / np.maximum(count, 1), np.nan)
+            q_mean = np.where(count > 0, acc["q_mean"] / np.maximum(count, 1), np.nan)
+        finite = np.logical_and(acc["finite"], np.asarray(self._finite(self.agent.params(state))))
+        eps = float(self.agent.epsilon((start_step + length) * E))
+        summary = {
+            "loss": loss, "q_mean": q_mean, "gradient_rounds": count, "epsilon": np.full((S,), eps),
+            "finite": finite, "done": dones, "episode_return": rets, "episode_length": lens,
+        }
+        return HostCarry(state, obs, ep_ret, ep_len), summary
+
+
+def evaluate_gymnasium(run: Any, handle: Any, episodes: int, eval_seed: int) -> np.ndarray:
+    """Greedy returns (seeds, episodes) on ``episodes`` parallel copies of the Gymnasium env."""
+    dtype = run.env_info.obs_dtype
+    out = np.zeros((run.seeds, episodes), np.float64)
+    for s in range(run.seeds):
+        venv = make_vector(handle if handle.gym_env is None else _copied(handle), episodes)
+        obs, _ = venv.reset(seed=eval_seed)
+        ret = np.zeros(episodes)
+        alive = np.ones(episodes, bool)
+        for _ in range(MAX_EVAL_STEPS):
+            action = np.asarray(run.predict(np.asarray(obs, dtype), seed_index=s)).reshape(-1)
+            obs, reward, terminated, truncated, _ = venv.step(action)
+            ret += np.where(alive, reward, 0.0)
+            alive &= ~np.logical_or(terminated, truncated)
+            if not alive.any():
+                break
+        venv.close()
+        out[s] = ret
+    return out
+
+
+def _copied(handle: Any) -> Any:
+    return handle.__class__(**{**handle.__dict__, "gym_env": copy.deepcopy(handle.gym_env)})
