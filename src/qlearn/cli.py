@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import json
 import os
+import shlex
 import signal
 import sys
 import time
@@ -41,6 +42,7 @@ COMMANDS = {
 }
 DEFAULT_ENV = "gridworld"
 DEFAULT_ALGO = "q-learning"
+DEFAULT_DEEP_ENV = "CartPole-v1"
 DEFAULT_SEEDS = 16
 DEFAULT_TABULAR_EPISODES = 1000
 DEFAULT_DEEP_STEPS = 100_000
@@ -122,6 +124,8 @@ def _default_text(f: dataclasses.Field) -> str:
         value = f.default_factory()  # type: ignore[misc]
     else:
         return "required"
+    if isinstance(value, tuple):
+        return ",".join(str(v) for v in value)
     return str(value) if not isinstance(value, str) else value
 
 
@@ -139,7 +143,8 @@ def add_config_flags(parser: argparse.ArgumentParser, config_cls: type, algo: st
             group.add_argument(flag_name(f.name), dest=f"hp_{f.name}", default=None,
                                action=argparse.BooleanOptionalAction, help=help_text)
         else:
-            metavar = "X" if isinstance(default, (int, float)) or f.type in ("float", "int") else "VALUE"
+            metavar = "X" if isinstance(default, (int, float)) or f.type in ("float", "int") else (
+                "N,N" if str(f.type).startswith("tuple") else "VALUE")
             group.add_argument(flag_name(f.name), dest=f"hp_{f.name}", default=None, metavar=metavar,
                                help=help_text)
         names.append(f.name)
@@ -173,6 +178,11 @@ def convert_value(f: dataclasses.Field, text: Any) -> Any:
             return float(text)
         except ValueError:
             raise QLearnError(f"{flag_name(f.name)} must be a number, got {text!r}.") from None
+    if declared.startswith("tuple"):  # e.g. net_arch: "256,256"
+        try:
+            return tuple(int(x) for x in text.replace(" ", "").split(",") if x)
+        except ValueError:
+            raise QLearnError(f"{flag_name(f.name)} must be integers separated by commas, got {text!r}.") from None
     if default is None and declared.startswith(("int |", "int|", "float |", "float|")):
         if text.lower() in ("none", "null"):
             return None
@@ -405,6 +415,7 @@ def cmd_train(argv: list[str]) -> int:
     hp_names = add_config_flags(parser, entry.config_cls, entry.name)
     args, extras = parser.parse_known_args(argv)
     _check_unknown(parser, extras)
+    args.argv = list(argv)
     out = Output(json_mode=args.json, quiet=args.quiet)
     if args.resume is not None:
         given = [flag_name(n) for n in hp_names if getattr(args, f"hp_{n}") is not None]
@@ -444,7 +455,11 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
     steps, episodes = _validate_budget(args, entry.kind)
     hyper = hyperparameters_from_args(args, entry.config_cls)
     config = entry.config_cls(**hyper)  # validates every value before anything is written
-    env, env_name = build_env(args)
+    if entry.kind == "deep" and not (args.grid or args.start or args.walls or args.env_arg):
+        env_name = args.env or DEFAULT_DEEP_ENV
+        env = env_name  # the deep trainer resolves JAX (gymnax) names and gymnasium:ID itself
+    else:
+        env, env_name = build_env(args)
     if entry.kind == "tabular" and not is_finite(env):
         raise QLearnError(
             f"algorithm '{entry.name}' is tabular and needs a finite environment; '{env_name}' is not one "
@@ -464,7 +479,7 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
         "steps": steps,
         "episodes": episodes,
         "trainer": None,
-        "command": ["qlearn", "train", *sys.argv[1:]] if sys.argv and sys.argv[0].endswith("qlearn") else None,
+        "command": "qlearn train " + shlex.join(args.argv),
     })
     out.note(f"Training {entry.name} on {env_name}: {args.seeds} seed(s) x "
              + (f"{episodes} episodes" if episodes else f"{steps} steps") + f"; writing to {rundir.path}")
@@ -693,7 +708,8 @@ def _print_train_result(out: Output, run, env, env_name: str, algo: str, summary
     for key, label in (("learning_curve", "learning curve"), ("q_values", "Q-values")):
         if key in summary.get("paths", {}):
             out.print(f"  {label:<15} {summary['paths'][key]}")
-    out.print(f"Next: qlearn eval {summary['run_dir']} --exact   |   qlearn train --help")
+    exact_flag = " --exact" if exact is not None else ""
+    out.print(f"Next: qlearn eval {summary['run_dir']}{exact_flag}   |   qlearn train --help")
 
 
 # --- progress ----------------------------------------------------------------------------------------
@@ -808,29 +824,22 @@ def cmd_eval(argv: list[str]) -> int:
     else:
         import qlearn as ql
 
-        evaluation = ql.evaluate(run, episodes=args.episodes)
-        returns = _evaluation_returns(evaluation)
+        per_seed = _per_seed_returns(ql.evaluate(run, episodes=args.episodes))
         result["mode"] = "sampled"
         result["episodes"] = args.episodes
-        result["return_mean_per_seed"] = [float(np.nanmean(r)) for r in returns]
-        result["return_mean"] = float(np.nanmean(returns))
-        result["return_std"] = float(np.nanstd(np.nanmean(returns, axis=1)))
+        result["return_mean_per_seed"] = [float(x) for x in per_seed]
+        result["return_mean"] = float(np.mean(per_seed))
+        result["return_std"] = float(np.std(per_seed))
         out.print(f"Greedy policy over {args.episodes} episodes per seed: mean return {result['return_mean']:.4f} "
-                  f"(± {result['return_std']:.4f} across {returns.shape[0]} seeds)")
+                  f"(± {result['return_std']:.4f} across {len(per_seed)} seed{'s' * (len(per_seed) > 1)})")
     out.result(result)
     return 0
 
 
-def _evaluation_returns(evaluation: Any) -> np.ndarray:
-    """Per-seed, per-episode returns from whatever ``qlearn.evaluate`` returned."""
-    if isinstance(evaluation, dict):
-        for key in ("returns", "episode_returns"):
-            if key in evaluation:
-                return np.atleast_2d(np.asarray(evaluation[key], dtype=float))
-    for attr in ("returns", "episode_returns"):
-        if hasattr(evaluation, attr):
-            return np.atleast_2d(np.asarray(getattr(evaluation, attr), dtype=float))
-    return np.atleast_2d(np.asarray(evaluation, dtype=float))
+def _per_seed_returns(evaluation: Any) -> np.ndarray:
+    """Mean return per seed from ``qlearn.evaluate``: (seeds,) for tabular runs, (seeds, episodes) for deep."""
+    arr = np.asarray(evaluation, dtype=float)
+    return arr if arr.ndim <= 1 else np.nanmean(arr.reshape(arr.shape[0], -1), axis=1)
 
 
 def cmd_solve(argv: list[str]) -> int:
@@ -972,10 +981,19 @@ def main(argv: list[str] | None = None) -> int:
     except QLearnError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # e.g. `qlearn solve | head`: the reader left; say nothing more
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 128 + signal.SIGPIPE
     except OSError as e:
         from qlearn.io.rundir import os_error_sentence
 
-        print(f"error: {os_error_sentence('use', e.filename or 'a file', e)}", file=sys.stderr)
+        if e.filename:
+            print(f"error: {os_error_sentence('use', e.filename, e)}", file=sys.stderr)
+        else:
+            print(f"error: {e.strerror or e}.", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("interrupted.", file=sys.stderr)

@@ -193,8 +193,7 @@ def plot_q_values(
     fig_w = len(panels) * (cols * cell + 0.6) + 1.4
     fig_h = rows * cell + 1.3
     fig, axes = plt.subplots(1, len(panels), figsize=(fig_w, fig_h), squeeze=False)
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("#cfcfcf")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="#cfcfcf")
     fontsize = 10.0 * cell
     image = None
     for ax, (panel_title, qq, pol), grid_values in zip(axes[0], panels, values):
