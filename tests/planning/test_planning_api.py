@@ -154,3 +154,24 @@ def test_improper_policies_undiscounted():
     once = np.zeros(16, int)
     once[[0, 1, 5, 6, 2]] = [3, 1, 3, 0, 0]
     assert evaluate_policy(env, once, 1.0) == -1.0
+
+
+def test_undiscounted_ties_prefer_terminating_actions_and_traps_are_fine():
+    # state 0: action 0 -> trap state 2 (zero reward forever), action 1 -> end with reward 0
+    P = np.zeros((3, 2, 3))
+    P[0, 0, 2] = 1
+    P[0, 1, 1] = 1
+    P[2, :, 2] = 1
+    mdp = TabularMDP(P, np.zeros((3, 2)), terminal=[False, True, False])
+    sol = solve(mdp, 1.0)
+    assert sol.value == 0.0 and sol.policy[0] == 1 and sol.policy[2] == 0
+    assert evaluate_policy(mdp, sol.policy, 1.0) == 0.0
+
+
+def test_undiscounted_never_terminating_reward_everywhere_is_nan():
+    taxi = make("taxi")
+    v = policy_values(taxi, np.zeros(500, int), 1.0, horizon=None)  # always south: -1 forever
+    assert np.isnan(v).all()
+    with pytest.raises(QLearnError, match="not finite"):
+        evaluate_policy(taxi, np.zeros(500, int), 1.0, horizon=None)
+    assert evaluate_policy(taxi, solve(taxi, 1.0).policy, 1.0, horizon=None) == pytest.approx(7.93)

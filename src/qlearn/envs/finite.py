@@ -143,11 +143,11 @@ class FiniteEnv:
         if tab["has_noise"]:
             reward = reward + tab["reward_std"][s, a] * jax.random.normal(k_noise, dtype=jnp.float32)
         terminated = tab["terminates"][s, a, k]
-        t = state.t + 1
+        t = jnp.asarray(state.t, jnp.int32) + 1
         limit = self._mdp.time_limit
         truncated = jnp.logical_and(t >= limit, ~terminated) if limit is not None else jnp.zeros((), bool)
         info = {"action_mask": tab["action_mask"][s2]}
-        return s2, FiniteState(s2, t.astype(jnp.int32)), reward, terminated, truncated, info
+        return s2, FiniteState(s2, t), reward, terminated, truncated, info
 
     def step(self, key, state: FiniteState, action, params=None):
         """gymnax-1.0 step with auto-reset; the real next obs is ``info["final_observation"]``."""

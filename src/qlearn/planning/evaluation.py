@@ -74,26 +74,38 @@ def _induced(mdp: TabularMDP, probs: np.ndarray):
     return r, P
 
 
-def _closure(adj: np.ndarray) -> np.ndarray:
-    """Reflexive-transitive closure of a boolean adjacency matrix (repeated squaring)."""
-    R = adj | np.eye(adj.shape[0], dtype=bool)
-    while True:
-        Rn = (R.astype(np.int64) @ R.astype(np.int64)) > 0
-        if np.array_equal(Rn, R):
-            return R
-        R = Rn
+def _backward_reach(adj: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """States from which some target is reachable (targets included) along ``adj`` edges."""
+    A = adj.astype(np.float32)
+    hit = targets.copy()
+    frontier = targets.copy()
+    while frontier.any():
+        new = (A @ frontier.astype(np.float32) > 0) & ~hit
+        hit |= new
+        frontier = new
+    return hit
 
 
 def _undiscounted(r: np.ndarray, P: np.ndarray) -> np.ndarray:
     S = len(r)
-    reach = _closure(P > 0)  # reach[s, t]: t reachable from s (without terminating)
+    adj = P > 0
     leak = P.sum(axis=1) < 1.0 - 1e-12  # termination possible from s
-    can_end = (reach & leak[None, :]).any(axis=1)
-    never = ~can_end
-    recurrent = never & np.all(~reach | reach.T, axis=1)
-    bad_rec = recurrent & (np.abs(r) > 1e-12)
-    tainted = (reach & bad_rec[None, :]).any(axis=1)
+    never = ~_backward_reach(adj, leak)  # can never terminate
     v = np.full(S, np.nan)
+    idx_n = np.flatnonzero(never)
+    recurrent = np.zeros(S, dtype=bool)
+    if len(idx_n):
+        # closed recurrent classes inside the never-terminating part: t reachable from s => s from t
+        sub = adj[np.ix_(idx_n, idx_n)].astype(np.float32) + np.eye(len(idx_n), dtype=np.float32)
+        reach = sub > 0
+        while True:
+            nxt = (reach.astype(np.float32) @ reach.astype(np.float32)) > 0
+            if np.array_equal(nxt, reach):
+                break
+            reach = nxt
+        recurrent[idx_n] = np.all(~reach | reach.T, axis=1)
+    bad_rec = recurrent & (np.abs(r) > 1e-12)
+    tainted = _backward_reach(adj, bad_rec)
     zero = recurrent & ~bad_rec
     v[zero] = 0.0
     solve_for = ~tainted & ~zero

@@ -74,23 +74,42 @@ def _tables(mdp: TabularMDP):
 
 
 def _fewest_steps_policy(mdp: TabularMDP, Q: np.ndarray, V: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Among near-optimal actions, those with the fewest expected steps to termination."""
+    """Among near-optimal actions, those with the fewest expected steps to termination.
+
+    First the states that can terminate with probability 1 using optimal actions only are found
+    (the usual almost-sure-reachability fixpoint); on them the expected number of steps is a
+    proper stochastic-shortest-path problem and value iteration on it converges. Elsewhere the
+    lowest-index optimal action is kept.
+    """
     S, A = Q.shape
     opt = Q >= V[:, None] - 1e-9 * np.maximum(1.0, np.abs(V))[:, None]
     opt &= mdp.action_mask
-    opt[mdp.terminal] = True
-    D = np.zeros(S)
-    cap = 10.0 * S * S + 1000.0
-    for _ in range(20 * S + 1000):
-        steps = np.where(opt, 1.0 + (C @ D).reshape(S, A), np.inf)
-        Dn = np.minimum(steps.min(axis=1), cap)
-        Dn[mdp.terminal] = 0.0
-        if np.max(np.abs(Dn - D)) < 1e-9:
-            D = Dn
+    Cs = C.reshape(S, A, S)
+    succ = Cs > 0
+    leak = Cs.sum(axis=2) < 1.0 - 1e-12  # (s, a) can terminate
+    X = ~mdp.terminal
+    while True:
+        allowed = opt & X[:, None] & ~(succ & ~X[None, None, :]).any(axis=2)
+        Y = (allowed & leak).any(axis=1)
+        while True:  # backward reachability of termination through allowed actions
+            grow = X & ~Y & (allowed & (succ & Y[None, None, :]).any(axis=2)).any(axis=1)
+            if not grow.any():
+                break
+            Y |= grow
+        if np.array_equal(Y, X):
             break
+        X = Y
+    allowed = opt & X[:, None] & ~(succ & ~X[None, None, :]).any(axis=2)
+    D = np.zeros(S)
+    for _ in range(100_000):
+        steps = np.where(allowed, 1.0 + (C @ D).reshape(S, A), np.inf)
+        Dn = np.where(X, steps.min(axis=1), 0.0)
+        done = np.max(np.abs(Dn - D)) < 1e-9
         D = Dn
-    steps = np.where(opt, (C @ D).reshape(S, A), np.inf)
-    return np.argmin(steps, axis=1)
+        if done:
+            break
+    steps = np.where(allowed, (C @ D).reshape(S, A), np.inf)
+    return np.where(X, np.argmin(steps, axis=1), np.argmax(Q, axis=1))
 
 
 def value_iteration(
@@ -124,8 +143,9 @@ def value_iteration(
         history.append(delta)
         if gamma == 1.0 and it >= 1000 and it % 500 == 0 and delta >= 0.99 * history[it - 501]:
             raise QLearnError(
-                f"value iteration with gamma=1 does not converge on '{mdp.name}': some policy collects "
-                "reward forever without terminating; use gamma < 1 or a finite horizon."
+                f"value iteration with gamma=1 does not converge on '{mdp.name}': the change per sweep "
+                "stopped shrinking, so some policy collects reward forever without terminating; use "
+                "gamma < 1 or a finite horizon."
             )
     if not converged:
         raise QLearnError(
