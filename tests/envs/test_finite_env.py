@@ -169,3 +169,10 @@ def test_taxi_text_render():
     env = make("taxi")
     text = env.render_text(0)
     assert "passenger: R, destination: R" in text
+
+
+def test_tables_built_inside_jit_do_not_leak_tracers():
+    env = make("frozenlake-4x4")  # fresh env: its JAX tables are first built inside the trace
+    obs, state = jax.jit(env.reset)(jax.random.key(0))
+    obs2, *_ = env.step(jax.random.key(1), state, 1)  # eager use afterwards must still work
+    assert int(obs) == 0 and 0 <= int(obs2) < 16

@@ -86,21 +86,27 @@ class FiniteEnv:
     # ----------------------------------------------------------------------- JAX interface
     @cached_property
     def _jax_tables(self):
+        # Built eagerly even when first touched inside a jit trace (else tracers would leak
+        # into this cache).
+        import jax
         import jax.numpy as jnp
 
         m = self._mdp
         succ = m.successors
         std = m.reward_std if m.reward_std is not None else np.zeros((m.num_states, m.num_actions))
-        return dict(
-            next_state=jnp.asarray(succ.next_state, jnp.int32),
-            cum_prob=jnp.asarray(succ.cum_prob, jnp.float32),
-            reward=jnp.asarray(succ.reward, jnp.float32),
-            terminates=jnp.asarray(succ.terminates, bool),
-            reward_std=jnp.asarray(std, jnp.float32),
-            has_noise=bool(np.any(std > 0)),
-            log_initial=jnp.log(jnp.asarray(m.initial, jnp.float32)),
-            action_mask=jnp.asarray(m.action_mask, bool),
-        )
+        with np.errstate(divide="ignore"):
+            log_init = np.log(np.asarray(m.initial, np.float32))
+        with jax.ensure_compile_time_eval():
+            return dict(
+                next_state=jnp.asarray(succ.next_state, jnp.int32),
+                cum_prob=jnp.asarray(succ.cum_prob, jnp.float32),
+                reward=jnp.asarray(succ.reward, jnp.float32),
+                terminates=jnp.asarray(succ.terminates, bool),
+                reward_std=jnp.asarray(std, jnp.float32),
+                has_noise=bool(np.any(std > 0)),
+                log_initial=jnp.asarray(log_init),
+                action_mask=jnp.asarray(m.action_mask, bool),
+            )
 
     @property
     def default_params(self) -> None:
