@@ -114,7 +114,7 @@ def flag_name(field_name: str) -> str:
 
 
 RESERVED = {"env", "algo", "steps", "episodes", "seeds", "seed", "out", "json", "quiet", "resume",
-            "tensorboard", "grid", "start", "walls", "env_arg", "checkpoint_every", "help"}
+            "tensorboard", "grid", "start", "walls", "env_arg", "checkpoint_every", "no_plots", "help"}
 
 
 def _default_text(f: dataclasses.Field) -> str:
@@ -387,6 +387,7 @@ def _train_parser(algo: str | None) -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
                    help="checkpoint interval in seconds of training; 0 = after every chunk (default: 60)")
     p.add_argument("--tensorboard", action="store_true", help="also write TensorBoard event files (needs qlearn[tensorboard])")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNGs (draw them later with qlearn plot DIR)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else")
     p.add_argument("--quiet", action="store_true", help="no progress bar or messages on stderr")
     env_group = p.add_argument_group("environment options")
@@ -571,7 +572,8 @@ def _drive(args, out: Output, rundir, start, *, env, env_name: str, algo: str, b
         return EXIT_INTERRUPTED
     wall = time.monotonic() - t0
     try:
-        summary = finish_run(rundir, run, env=env, env_name=env_name, algo=algo, log=log, out=out)
+        summary = finish_run(rundir, run, env=env, env_name=env_name, algo=algo, log=log, out=out,
+                             plots=not args.no_plots)
     finally:
         log.close()
     summary["wall_seconds"] = float(getattr(run, "wall_seconds", None) or wall)
@@ -599,7 +601,8 @@ def _install_sigint(recorder, out: Output):
     return signal.signal(signal.SIGINT, handler)
 
 
-def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out: Output) -> dict[str, Any]:
+def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out: Output,
+               plots: bool = True) -> dict[str, Any]:
     """Save the finished Run, log per-episode aggregates, draw the plots, print the result; return the summary."""
     from qlearn.io.rundir import LEARNING_CURVE, Q_VALUES, episode_records, final_returns
     from qlearn.io.rundir import os_error_sentence
@@ -633,8 +636,9 @@ def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out
         summary.update({k: v for k, v in exact.items() if k != "solution"})
     paths = {"run_dir": str(rundir.path), "config": str(rundir.config_path), "metrics": str(rundir.metrics_path),
              "summary": str(rundir.summary_path), "checkpoint": str(rundir.checkpoint_path)}
-    paths.update(draw_plots(rundir.path, run, env=env, env_name=env_name, algo=algo,
-                            solution=exact["solution"] if exact else None))
+    if plots:
+        paths.update(draw_plots(rundir.path, run, env=env, env_name=env_name, algo=algo,
+                                solution=exact["solution"] if exact else None))
     summary["paths"] = paths
     _print_train_result(out, run, env, env_name, algo, summary, exact)
     return summary
