@@ -220,3 +220,8 @@ def test_multiple_start_cells():
     m = env.to_mdp()
     assert m.initial[0] == m.initial[15] == 0.5
     assert env.spec["kwargs"]["start"] == [[0, 0], [3, 3]]
+
+
+def test_parse_grid_needs_text():
+    with pytest.raises(QLearnError, match="must be a string"):
+        parse_grid(5)

@@ -178,3 +178,33 @@ def test_exported_env_samples_reward_noise():
         g.step(0)
         rewards.append(g.step(i % 10)[1])
     assert np.mean(rewards) == pytest.approx(-0.1, abs=0.2) and np.std(rewards) == pytest.approx(1.0, abs=0.15)
+
+
+class _TinyPEnv(gymnasium.Env):
+    """A minimal toy-text style env with a hand-written P table."""
+
+    def __init__(self, P, box=False):
+        self.P = P
+        self.observation_space = (
+            gymnasium.spaces.Box(0, 1, (1,)) if box else gymnasium.spaces.Discrete(len(P))
+        )
+        self.action_space = gymnasium.spaces.Discrete(len(P[0]))
+        self.initial_state_distrib = np.eye(len(P))[0]
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return 0, {}
+
+    def step(self, action):  # pragma: no cover - not used
+        return 0, 0.0, True, False, {}
+
+
+def test_from_gymnasium_custom_tables_and_their_errors():
+    P = {0: {0: [(0.5, 1, 1.0, True), (0.5, 1, 3.0, True)]}, 1: {0: [(1.0, 1, 0.0, True)]}}
+    mdp = from_gymnasium(_TinyPEnv(P)).to_mdp()
+    assert mdp.transitions[0, 0, 1] == 1.0 and mdp.rewards[0, 0, 1] == 2.0  # weighted mean reward
+    bad = {0: {0: [(0.5, 1, 0.0, True), (0.5, 1, 0.0, False)]}, 1: {0: [(1.0, 1, 0.0, True)]}}
+    with pytest.raises(QLearnError, match="both as terminating and not"):
+        from_gymnasium(_TinyPEnv(bad))
+    with pytest.raises(QLearnError, match="Discrete observation and action spaces"):
+        from_gymnasium(_TinyPEnv(P, box=True))

@@ -175,3 +175,16 @@ def test_undiscounted_never_terminating_reward_everywhere_is_nan():
     with pytest.raises(QLearnError, match="not finite"):
         evaluate_policy(taxi, np.zeros(500, int), 1.0, horizon=None)
     assert evaluate_policy(taxi, solve(taxi, 1.0).policy, 1.0, horizon=None) == pytest.approx(7.93)
+
+
+def test_more_error_paths():
+    class Broken:
+        def to_mdp(self):
+            return "not an mdp"
+
+    with pytest.raises(QLearnError, match="must return a TabularMDP"):
+        solve(Broken(), 0.9)
+    with pytest.raises(QLearnError, match="diverged"):
+        solve(loop_mdp(1e308), 1.0)
+    with pytest.raises(QLearnError, match="actions or action probabilities"):
+        evaluate_policy(make("gridworld"), [[0, 1], [0]], 0.9)

@@ -58,7 +58,8 @@ class Solution:
 
 def _backup(mdp: TabularMDP, r: np.ndarray, C: np.ndarray, V: np.ndarray, gamma: float) -> np.ndarray:
     S, A = r.shape
-    Q = r + gamma * (C @ V).reshape(S, A)
+    with np.errstate(over="ignore", invalid="ignore"):
+        Q = r + gamma * (C @ V).reshape(S, A)
     Q = np.where(mdp.action_mask, Q, -np.inf)
     Q[mdp.terminal] = 0.0
     return Q
