@@ -89,19 +89,21 @@ def test_step_samples_slippery_transitions():
 def test_step_time_limit_truncates_and_autoresets():
     env = make("gridworld", time_limit=3)
     key = jax.random.key(2)
-    obs, state = env.reset(key)
     step = jax.jit(env.step)
+    step_env = jax.jit(env.step_env)
+    at = lambda s, t: FiniteState(jnp.int32(s), jnp.int32(t))  # noqa: E731
+    up, right = jnp.int32(0), jnp.int32(3)
+    state = at(0, 0)
     for t in range(3):
-        obs, state, r, term, trunc, info = step(jax.random.fold_in(key, t), state, 0)  # bump up
+        obs, state, r, term, trunc, info = step(jax.random.fold_in(key, t), state, up)  # bump the edge
         assert not bool(term) and bool(trunc) == (t == 2)
     assert int(state.t) == 0 and int(info["final_observation"]) == 0
     # a terminating step: obs is the next episode's start, final_observation the goal
-    state = FiniteState(jnp.int32(2), jnp.int32(1))
-    obs, state, r, term, trunc, info = step(key, state, 3)
+    obs, state, r, term, trunc, info = step(key, at(2, 1), right)
     assert bool(term) and not bool(trunc) and float(r) == 1.0
     assert int(info["final_observation"]) == 3 and int(obs) == 0 and int(state.t) == 0
     # step_env does not reset
-    obs, state, *_ = env.step_env(key, FiniteState(jnp.int32(2), jnp.int32(1)), 3)
+    obs, state, *_ = step_env(key, at(2, 1), right)
     assert int(obs) == 3 and int(state.t) == 2
 
 
