@@ -407,6 +407,30 @@ def _algo_from_argv(argv: list[str]) -> str:
     return known.algo
 
 
+def enable_compile_cache() -> None:
+    """Keep XLA's compiled training programs between runs (JAX's persistent compilation cache).
+
+    A second ``qlearn train`` of the same shape then starts in a fraction of a second instead of
+    recompiling. The cache lives in ``$QLEARN_CACHE_DIR`` (default ``~/.cache/qlearn/jax``); set
+    ``QLEARN_CACHE_DIR=`` (empty) to turn it off. Caching never changes results.
+    """
+    directory = os.environ.get("QLEARN_CACHE_DIR")
+    if directory is None:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        directory = os.path.join(base, "qlearn", "jax")
+    if not directory:
+        return
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:  # configured by the caller (e.g. a test session)
+        return
+    try:
+        os.makedirs(directory, exist_ok=True)
+    except OSError:
+        return  # an unwritable home: simply compile every time
+    jax.config.update("jax_compilation_cache_dir", directory)
+
+
 def cmd_train(argv: list[str]) -> int:
     from qlearn.agents.registry import get_algo
 
@@ -418,6 +442,7 @@ def cmd_train(argv: list[str]) -> int:
     _check_unknown(parser, extras)
     args.argv = list(argv)
     out = Output(json_mode=args.json, quiet=args.quiet)
+    enable_compile_cache()
     if args.resume is not None:
         given = [flag_name(n) for n in hp_names if getattr(args, f"hp_{n}") is not None]
         for flag in ("env", "steps", "episodes", "grid", "start", "walls", "out"):
@@ -609,8 +634,7 @@ def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out
 
     returns = np.atleast_2d(np.asarray(run.episode_returns, dtype=float))
     lengths = getattr(run, "episode_lengths", None)
-    for record in episode_records(returns, lengths):
-        log.log(record)
+    log.log_many(episode_records(returns, lengths))
     try:
         run.save(rundir.path)
     except OSError as e:

@@ -87,6 +87,17 @@ def test_episode_records_aggregate_over_seeds():
     assert binned[0]["return_mean"] == 0.5
 
 
+def test_percentiles_match_numpy():
+    from qlearn.io.rundir import _nan_percentiles
+
+    x = np.random.default_rng(0).normal(size=(7, 50))
+    x[np.random.default_rng(1).random((7, 50)) < 0.3] = np.nan
+    x[:, 3] = np.nan
+    with np.errstate(all="ignore"), pytest.warns(RuntimeWarning):
+        expected = np.nanpercentile(x, [10, 90], axis=0)
+    np.testing.assert_allclose(np.array(_nan_percentiles(x, (10, 90))), expected)
+
+
 def test_final_returns_use_the_last_tenth():
     returns = np.concatenate([np.zeros((1, 90)), np.ones((1, 10))], axis=1)
     assert final_returns(returns) == [1.0]

@@ -61,6 +61,11 @@ class MetricsLog:
                 if isinstance(value, (int, float)) and not isinstance(value, bool) and key not in ("type",):
                     self._tb.add_scalar(f"{prefix}/{key}", value, global_step=int(step))
 
+    def log_many(self, records: list[dict[str, Any]]) -> None:
+        """Write many records with one flush (per-episode aggregates at the end of a run)."""
+        self._file.write("".join(json.dumps(json_safe(r), sort_keys=True) + "\n" for r in records))
+        self._file.flush()
+
     def close(self) -> None:
         self._file.close()
         if self._tb is not None:

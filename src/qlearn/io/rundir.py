@@ -306,33 +306,63 @@ def _scalars(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def episode_records(returns: np.ndarray, lengths: np.ndarray | None, max_records: int = 10_000) -> list[dict]:
-    """Per-episode aggregates across seeds (binned when there are more than ``max_records`` episodes)."""
+    """Per-episode aggregates across seeds (binned when there are more than ``max_records`` episodes).
+
+    Each record: ``episode`` (or ``[first, last]`` of a bin), ``seeds`` that reached it, and the
+    mean, std, 10th and 90th percentile across seeds of the return (each seed's bin mean), plus
+    the mean length.
+    """
+    import warnings
+
     returns = np.atleast_2d(np.asarray(returns, dtype=float))
     seeds, episodes = returns.shape
     if episodes == 0:
         return []
-    lengths_f = None
-    if lengths is not None:
-        lengths_f = np.atleast_2d(np.asarray(lengths, dtype=float))
-        lengths_f = np.where(lengths_f < 0, np.nan, lengths_f)
     bins = max(1, -(-episodes // max_records))
-    out = []
-    import warnings
+    starts = np.arange(0, episodes, bins)
+    stops = np.minimum(starts + bins, episodes)
+
+    def binned(x: np.ndarray) -> np.ndarray:  # (seeds, episodes) -> (seeds, number of bins), NaN-aware
+        if bins == 1:
+            return x
+        pad = (-episodes) % bins
+        x = np.concatenate([x, np.full((x.shape[0], pad), np.nan)], axis=1)
+        return np.nanmean(x.reshape(x.shape[0], -1, bins), axis=2)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        for start in range(0, episodes, bins):
-            stop = min(episodes, start + bins)
-            r = returns[:, start:stop]
-            rec: dict[str, Any] = {"type": "episode", "episode": stop if bins == 1 else [start + 1, stop]}
-            rec["seeds"] = int(np.sum(~np.isnan(r).all(axis=1)))
-            per_seed = np.nanmean(r, axis=1)
-            rec["return_mean"] = float(np.nanmean(per_seed))
-            rec["return_std"] = float(np.nanstd(per_seed))
-            rec["return_p10"], rec["return_p90"] = (float(x) for x in np.nanpercentile(per_seed, [10, 90]))
-            if lengths_f is not None:
-                rec["length_mean"] = float(np.nanmean(lengths_f[:, start:stop]))
-            out.append(rec)
+        per_seed = binned(returns)
+        stats = {
+            "seeds": np.sum(~np.isnan(per_seed), axis=0),
+            "return_mean": np.nanmean(per_seed, axis=0),
+            "return_std": np.nanstd(per_seed, axis=0),
+        }
+        stats["return_p10"], stats["return_p90"] = _nan_percentiles(per_seed, (10, 90))
+        if lengths is not None:
+            lengths_f = np.atleast_2d(np.asarray(lengths, dtype=float))
+            stats["length_mean"] = np.nanmean(binned(np.where(lengths_f < 0, np.nan, lengths_f)), axis=0)
+    columns = {k: v.tolist() for k, v in stats.items()}
+    out = []
+    for i, (start, stop) in enumerate(zip(starts.tolist(), stops.tolist())):
+        rec: dict[str, Any] = {"type": "episode", "episode": stop if bins == 1 else [start + 1, stop]}
+        rec.update({k: (int(v[i]) if k == "seeds" else float(v[i])) for k, v in columns.items()})
+        out.append(rec)
+    return out
+
+
+def _nan_percentiles(x: np.ndarray, qs: tuple[float, ...]) -> list[np.ndarray]:
+    """``np.nanpercentile(x, q, axis=0)`` (linear interpolation) without its per-column Python loop."""
+    ordered = np.sort(x, axis=0)  # NaN sorts last
+    n = np.sum(~np.isnan(x), axis=0)
+    cols = np.arange(x.shape[1])
+    out = []
+    for q in qs:
+        pos = np.maximum(n - 1, 0) * (q / 100.0)
+        lo = np.floor(pos).astype(int)
+        hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
+        frac = pos - lo
+        value = ordered[lo, cols] * (1 - frac) + ordered[hi, cols] * frac
+        out.append(np.where(n > 0, value, np.nan))
     return out
 
 
