@@ -38,7 +38,7 @@ from qlearn.train.api import evaluate, load, train  # noqa: E402
 __version__ = "0.1.0"
 
 
-def make(name: str, **kwargs):
+def make(name: str, /, **kwargs):
     """Build a registered environment by name (``qlearn list`` shows them)."""
     from qlearn.envs.registry import make as _make
 

@@ -39,7 +39,7 @@ def list_envs() -> list[EnvEntry]:
     return sorted(_REGISTRY.values(), key=lambda e: (e.kind, e.name))
 
 
-def make(name: str, **kwargs: Any) -> Any:
+def make(name: str, /, **kwargs: Any) -> Any:
     """Build an environment by name; unknown names get the closest suggestion."""
     if not isinstance(name, str):
         raise QLearnError(f"env must be a name, an environment or a TabularMDP, got {type(name).__name__}.")

@@ -1,9 +1,11 @@
 """The jitted tabular engine: every tabular learner, any TabularMDP, many seeds in one program.
 
-One ``lax.scan`` runs a chunk of env steps for all seeds at once. The seed axis is batched by
-hand (flat tables indexed by seed·S + s) rather than with ``vmap``, because vmap's batched
-scatter is slow on the CPU (ARCHITECTURE.md). Randomness is drawn per chunk, one block of
-uniforms per seed from ``fold_in(fold_in(PRNGKey(seed), k), chunk)``, so
+Each chunk of env steps is one compiled program. Inside it the seeds run one after another
+(``lax.map``), each as a ``lax.scan`` over scalar state: on a CPU, XLA compiles the scalar
+dynamic slices of one seed's table far better than the gathers and scatters that ``vmap`` over
+seeds produces (measured: 7M vs under 1M steps/s). Seeds are also spread over one XLA CPU
+device per core with ``shard_map``. Randomness is seeded per chunk and seed: a xoshiro128**
+state (``qlearn.core.rng``) from ``fold_in(fold_in(PRNGKey(seed), k), chunk)``, so
 
 - the same ``seed`` gives bit-identical tables;
 - seed k of a K-seed run is the same run as seed k of any other number of seeds;
@@ -38,6 +40,7 @@ from qlearn.agents.tabular.base import (
     scatter_add,
 )
 from qlearn.core import exploration as ex
+from qlearn.core import rng
 from qlearn.core import schedules
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
@@ -61,9 +64,8 @@ def _uniform21(bits):
     return bits.astype(jnp.float32) * jnp.float32(_U21)
 
 
-def _uniforms(words):
+def _uniforms(w0, w1):
     """Three 21-bit uniforms in [0, 1) and a fair coin (0. or 1.) from two random 32-bit words."""
-    w0, w1 = words[0], words[1]
     u_act = _uniform21(w0 >> 11)
     u_env = _uniform21(w1 >> 11)
     u_reset = _uniform21(((w0 & 0x7FF) << 10) | ((w1 >> 1) & 0x3FF))
@@ -134,7 +136,6 @@ class _Static:
     noisy: bool
     full_mask: bool
     record: bool
-    n_words: int
 
 
 class TabularTrainer:
@@ -192,14 +193,13 @@ class TabularTrainer:
             limit = H if not limit else min(limit, H)
         self.horizon = H if algo == "ucb-q" else None
         succ = mdp.successors
-        n_words = 3 if algo == "sarsa" else 2  # see _uniforms
         self.static = _Static(
             algo=algo, K=self.seeds, S=S, A=A, H=H, limit=limit,
             steps_budget=self.steps_budget, episodes_budget=self.episodes_budget,
             stochastic=succ.next_state.shape[2] > 1,
             random_start=int(np.count_nonzero(mdp.initial)) > 1,
             noisy=mdp.reward_std is not None and bool(np.any(mdp.reward_std > 0)),
-            full_mask=bool(mdp.action_mask.all()), record=self.record, n_words=n_words,
+            full_mask=bool(mdp.action_mask.all()), record=self.record,
         )
         self._consts = self._make_consts()
         self.state = self._init_state()
@@ -289,9 +289,12 @@ class TabularTrainer:
                 return ex.softmax_probs(q_row, mask, cfg.temperature.value(time, total))
             return ex.ucb_probs(q_row, mask, gather_rows(tables["n"], row), cfg.c)
 
-        def body(carry: EngineState, x):
-            words, i, noise = x
-            u_act, u_env, u_reset, coin = _uniforms(words)
+        def body(loop, x):
+            carry, rng_state = loop
+            i, noise = x
+            w0, rng_state = rng.next_word(rng_state)
+            w1, rng_state = rng.next_word(rng_state)
+            u_act, u_env, u_reset, coin = _uniforms(w0, w1)
             tables = carry.tables
             time = (i if steps_mode else carry.ep_count).astype(jnp.float32)
             live = carry.ep_count < st.episodes_budget if st.episodes_budget else jnp.bool_(True)
@@ -323,7 +326,8 @@ class TabularTrainer:
             if st.algo in ("expected-sarsa", "sarsa"):
                 next_probs = policy_probs(tables, next_row, next_mask, time)
             if st.algo == "sarsa":
-                next_action = ex.sample_from_probs(next_probs, _uniform21(words[2] >> 11))
+                w2, rng_state = rng.next_word(rng_state)
+                next_action = ex.sample_from_probs(next_probs, _uniform21(w2 >> 11))
 
             counts = scatter_add(tables["n"], row, a, live.astype(jnp.int32))
             tables = {**tables, "n": counts}
@@ -362,11 +366,11 @@ class TabularTrainer:
             if st.record:
                 out.update(obs=s, action=a, reward=r, next_obs=s2, terminated=term, truncated=trunc,
                            episode=carry.ep_count, valid=live)
-            return new, out
+            return (new, rng_state), out
 
         def chunk(state: EngineState, seed_keys, chunk_index, t0):
             keys = jax.vmap(lambda k: jax.random.fold_in(k, chunk_index))(seed_keys)
-            words = jax.vmap(lambda k: jax.random.bits(k, (length, st.n_words), jnp.uint32))(keys)
+            rng_states = jax.vmap(rng.seed_state)(keys)
             if st.noisy:
                 noise = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1 << 20), (length,)))(keys)
             else:
@@ -374,11 +378,12 @@ class TabularTrainer:
             idx = t0 + jnp.arange(length, dtype=jnp.int32)
 
             def one_seed(args):
-                state_k, words_k, noise_k = args
-                return jax.lax.scan(body, state_k, (words_k, idx, noise_k))
+                state_k, rng_k, noise_k = args
+                (state_k, _), out = jax.lax.scan(body, (state_k, rng_k), (idx, noise_k))
+                return state_k, out
 
             # Seeds run one after another (lax.map), each as a scalar scan: see base.py.
-            return jax.lax.map(one_seed, (state, words, noise))
+            return jax.lax.map(one_seed, (state, rng_states, noise))
 
         devices = _seed_devices(st.K)
         if len(devices) > 1:
