@@ -143,8 +143,10 @@ def add_config_flags(parser: argparse.ArgumentParser, config_cls: type, algo: st
             group.add_argument(flag_name(f.name), dest=f"hp_{f.name}", default=None,
                                action=argparse.BooleanOptionalAction, help=help_text)
         else:
-            metavar = "X" if isinstance(default, (int, float)) or f.type in ("float", "int") else (
-                "N,N" if str(f.type).startswith("tuple") else "VALUE")
+            declared = str(f.type)
+            metavar = ("X|SCHEDULE" if declared in ("Any", "typing.Any", "object") else
+                       "N,N" if declared.startswith("tuple") else
+                       "X" if isinstance(default, (int, float)) or declared in ("float", "int") else "VALUE")
             group.add_argument(flag_name(f.name), dest=f"hp_{f.name}", default=None, metavar=metavar,
                                help=help_text)
         names.append(f.name)
@@ -367,9 +369,13 @@ def _train_parser(algo: str | None) -> argparse.ArgumentParser:
         formatter_class=_formatter,
         description="Train an agent. With no arguments: Q-learning on the introduction's 4x4 GridWorld\n"
         "(α 0.1, γ 0.9, ε 0.1, 1000 episodes, 16 seeds), drawn and checked against the exact optimum.",
-        epilog="Schedules: --epsilon linear:1.0,0.05,0.5 (start,end,fraction of budget) | "
-        "exponential:1,0.01,0.999 (start,end,decay) | --alpha poly:0.8 (1/n(s,a)^0.8).\n"
-        "The hyperparameter flags depend on --algo: see 'qlearn train --algo NAME --help'.",
+        epilog="SCHEDULE: linear:START,END,FRACTION (reach END after FRACTION of the budget),\n"
+        "          exponential:START,END,DECAY (START * DECAY^t, clipped at END), or for --alpha\n"
+        "          poly:OMEGA (1/n(s,a)^OMEGA per visit). Time t counts episodes under --episodes,\n"
+        "          env steps under --steps.\n"
+        "The hyperparameter flags depend on --algo: see 'qlearn train --algo NAME --help'.\n"
+        "Examples: qlearn train cliffwalking --algo sarsa --alpha 0.5\n"
+        "          qlearn train --grid '0,0,1;0,-1,0' --walls 0,1 --epsilon exponential:1,0.01,0.99",
         add_help=algo is not None,
     )
     p.add_argument("env", nargs="?", default=None, metavar="ENV",
@@ -379,8 +385,8 @@ def _train_parser(algo: str | None) -> argparse.ArgumentParser:
     budget.add_argument("--steps", type=int, default=None, metavar="N", help="env steps per seed")
     budget.add_argument("--episodes", type=int, default=None, metavar="N",
                         help=f"episodes per seed (default for tabular algorithms: {DEFAULT_TABULAR_EPISODES})")
-    p.add_argument("--seeds", type=int, default=DEFAULT_SEEDS, metavar="K",
-                   help=f"independent runs trained at once (default: {DEFAULT_SEEDS})")
+    p.add_argument("--seeds", type=int, default=None, metavar="K",
+                   help=f"independent runs trained at once (default: {DEFAULT_SEEDS} tabular, 1 deep)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="base random seed (default: 0)")
     p.add_argument("--out", default=None, metavar="DIR", help="run directory (default: runs/<env>-<algo>-<time>)")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
@@ -460,6 +466,8 @@ def cmd_train(argv: list[str]) -> int:
 def _validate_budget(args: argparse.Namespace, kind: str) -> tuple[int | None, int | None]:
     from qlearn.errors import check_range
 
+    if args.seeds is None:
+        args.seeds = DEFAULT_SEEDS if kind == "tabular" else 1
     check_range("--seeds", args.seeds, 1, None, integer=True)
     check_range("--seed", args.seed, 0, None, integer=True)
     check_range("--checkpoint-every", args.checkpoint_every, 0, None)
@@ -649,6 +657,11 @@ def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out
         "final_return": final_returns(returns),
         "run_dir": str(rundir.path),
     }
+    trainer = getattr(run, "trainer", None)
+    if bool(getattr(trainer, "budget_exhausted", False)):
+        summary["budget_exhausted"] = True
+        out.note(f"note: some seeds hit the step limit ({getattr(trainer, 'max_steps', '?')} steps) before finishing "
+                 "their episodes; their curves are shorter.")
     finals = [x for x in summary["final_return"] if x is not None]
     summary["final_return_mean"] = float(np.mean(finals)) if finals else None
     mdp = getattr(run, "mdp", None)

@@ -1,0 +1,41 @@
+"""The README is what a newcomer runs: its two set-up commands are what CI runs, and its Python
+example works as written."""
+
+import re
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+README = (ROOT / "README.md").read_text()
+
+
+def readme_commands() -> list[str]:
+    return re.findall(r"<!-- ci:command -->\n```bash\n(.*)\n```", README)
+
+
+def test_exactly_two_setup_commands_install_run_and_test():
+    assert readme_commands() == ['pip install . && qlearn train', 'pip install ".[test]" && python -m pytest -q']
+
+
+def test_ci_runs_the_readme_commands_verbatim():
+    out = subprocess.run(["bash", str(ROOT / ".ci" / "run"), "--print-commands"], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.splitlines() == readme_commands()
+    script = (ROOT / ".ci" / "run").read_text()
+    assert script.startswith("#!/usr/bin/env bash") and "set -euo pipefail" in script
+
+
+def test_the_python_example_runs(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    block = re.search(r"## In Python\n\n```python\n(.*?)```", README, re.S).group(1)
+    assert len(block.strip().splitlines()) <= 10
+    exec(compile(block, "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "[→] →  →  G" in out and "optimal: 0.81" in out
+    assert (tmp_path / "runs" / "intro" / "checkpoint.json").is_file()
+
+
+def test_the_picture_and_the_links_exist():
+    for target in re.findall(r"\]\(([^)#]+)\)", README):
+        if not target.startswith("http"):
+            assert (ROOT / target).exists(), target
