@@ -38,4 +38,5 @@ def test_the_python_example_runs(tmp_path, monkeypatch, capsys):
 def test_the_picture_and_the_links_exist():
     for target in re.findall(r"\]\(([^)#]+)\)", README):
         if not target.startswith("http"):
-            assert (ROOT / target).exists(), target
+            path = ROOT / target
+            assert path.is_file() or (path.is_dir() and any(path.iterdir())), target
