@@ -48,7 +48,7 @@ def env_info(env: Any, params: Any):
 
     from qlearn.agents.deep.common import EnvInfo
 
-    obs, _ = env.reset(jax.random.PRNGKey(0), params)
-    obs = np.asarray(obs)
-    dtype = "float32" if obs.dtype.kind == "f" else str(obs.dtype)
+    # shapes only: no compilation
+    obs, _ = jax.eval_shape(env.reset, jax.ShapeDtypeStruct((2,), np.uint32), params)
+    dtype = "float32" if np.dtype(obs.dtype).kind == "f" else str(np.dtype(obs.dtype))
     return EnvInfo(tuple(obs.shape), dtype, int(env.action_space(params).n))

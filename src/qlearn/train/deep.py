@@ -18,6 +18,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from functools import partial
 from typing import Any, NamedTuple
 
 import jax
@@ -179,6 +180,34 @@ def make_greedy_evaluator(agent: DeepAgent, env: Any, env_params: Any, max_steps
     return jax.jit(jax.vmap(per_seed, (0, 0, None)), static_argnums=(2,))
 
 
+@partial(jax.jit, static_argnums=1)
+def _derive_keys(seed, seeds: int):
+    """Seed i of ``seeds`` gets key i of split(PRNGKey(seed), seeds), cut into (init, run) keys."""
+    seed_keys = jax.random.split(jax.random.PRNGKey(seed), seeds)
+    both = jax.vmap(jax.random.split)(seed_keys)
+    return both[:, 0], both[:, 1]
+
+
+_DRIVER_CACHE: dict = {}
+_EVAL_CACHE: dict = {}
+_DRIVER_CACHE_SIZE = 8
+
+
+def _cached_jax_driver(algo: str, config: Any, handle: Any, total_env_steps: int):
+    """Reuse the compiled programs of an identical earlier run (same algo, config, env, length):
+    repeated runs, restores and sweeps over seeds then skip compilation."""
+    key = (algo, config, handle.spec, total_env_steps) if handle.spec is not None else None
+    if key is not None and key in _DRIVER_CACHE:
+        return _DRIVER_CACHE[key]
+    agent = build_agent(algo, config, handle.info, total_env_steps)
+    entry = (agent, *make_jax_driver(agent, handle.jax_env, handle.jax_params, config.num_envs))
+    if key is not None:
+        if len(_DRIVER_CACHE) >= _DRIVER_CACHE_SIZE:
+            _DRIVER_CACHE.pop(next(iter(_DRIVER_CACHE)))
+        _DRIVER_CACHE[key] = entry
+    return entry
+
+
 # ----------------------------------------------------------------------------------------------
 # env resolution
 
@@ -198,10 +227,10 @@ def resolve_env(env: Any) -> EnvHandle:
         return env
     if isinstance(env, str):
         if env.startswith("gymnasium:"):
-            from qlearn.train import host
+            from qlearn.train.host import env_info as gym_env_info, make_single
 
             gym_id = env[len("gymnasium:"):]
-            return EnvHandle("gymnasium", env, host.env_info(host.make_single(gym_id, None)))
+            return EnvHandle("gymnasium", env, gym_env_info(make_single(gym_id, None)))
         jenv, params = jax_envs.make_jax_env(env)
         return EnvHandle("jax", env, jax_envs.env_info(jenv, params), jenv, params)
     try:
@@ -209,9 +238,9 @@ def resolve_env(env: Any) -> EnvHandle:
     except ImportError:  # pragma: no cover
         gymnasium = None
     if gymnasium is not None and isinstance(env, gymnasium.Env):
-        from qlearn.train import host
+        from qlearn.train.host import env_info as gym_env_info, make_single
 
-        return EnvHandle("gymnasium", None, host.env_info(env), gym_env=env)
+        return EnvHandle("gymnasium", None, gym_env_info(env), gym_env=env)
     raise QLearnError(
         "env must be a JAX env name such as 'CartPole-v1', 'gymnasium:ID' or a gymnasium.Env, "
         f"got {type(env).__name__}."
@@ -275,10 +304,11 @@ class DeepTrainer:
         self._lengths: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
         self.wall_seconds = 0.0
         self.stopped = False
-        seed_keys = jax.random.split(jax.random.PRNGKey(self.seed), self.seeds)
-        init_keys, self.run_keys = jax.vmap(lambda k: tuple(jax.random.split(k)))(seed_keys)
+        init_keys, self.run_keys = _derive_keys(self.seed, self.seeds)
         if self.env.kind == "jax":
-            self._init, self._run = make_jax_driver(self.agent, self.env.jax_env, self.env.jax_params, self.num_envs)
+            self.agent, self._init, self._run = _cached_jax_driver(
+                algo, self.config, self.env, self.total_vec_steps * self.num_envs
+            )
             self.carry = self._init(init_keys)
             self.host = None
         else:
@@ -575,12 +605,14 @@ def evaluate_deep(run: DeepRun, episodes: int = 20, seed: int | None = None) -> 
             raise QLearnError("this run was trained on a gymnasium.Env object; load it with env= to evaluate it.")
         handle = run._env_handle = resolve_env(run.env)
     if handle.kind == "jax":
-        key = ("evaluator", episodes)
-        if key not in run._cache:
+        key = (run.algo, make_config(run.algo, run.config), handle.spec)
+        if key not in _EVAL_CACHE:
             max_steps = int(getattr(handle.jax_params, "max_steps_in_episode", 1000))
-            run._cache[key] = make_greedy_evaluator(run._agent(), handle.jax_env, handle.jax_params, max_steps)
+            if len(_EVAL_CACHE) >= _DRIVER_CACHE_SIZE:
+                _EVAL_CACHE.pop(next(iter(_EVAL_CACHE)))
+            _EVAL_CACHE[key] = make_greedy_evaluator(run._agent(), handle.jax_env, handle.jax_params, max_steps)
         keys = jax.random.split(jax.random.PRNGKey(eval_seed), run.seeds)
-        return np.asarray(run._cache[key](run.params, keys, episodes))
+        return np.asarray(_EVAL_CACHE[key](run.params, keys, episodes))
     from qlearn.train.host import evaluate_gymnasium
 
     return evaluate_gymnasium(run, handle, episodes, eval_seed)

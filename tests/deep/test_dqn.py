@@ -1,0 +1,168 @@
+"""DQN and PQN through the jitted driver: configs, seeds, options, checkpoints, divergence."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from qlearn.agents.deep.common import EnvInfo
+from qlearn.agents.deep.dqn import DQNConfig, make_dqn
+from qlearn.agents.deep.pqn import PQNConfig
+from qlearn.agents.registry import get_algo
+from qlearn.envs.jax_envs import make_jax_env
+from qlearn.errors import QLearnError
+from qlearn.train.deep import DeepTrainer, load_deep, make_jax_driver, train_deep
+
+# tiny settings so each compiled program stays small
+TINY = dict(net_arch=(16,), buffer_size=2000, learning_starts=100, batch_size=16, train_freq=4, gradient_steps=1)
+
+
+def _leaves(run, seed):
+    return [np.asarray(x[seed]) for x in jax.tree.leaves(run.params)]
+
+
+def test_registry_and_config_fields_documented():
+    for name, cls in (("dqn", DQNConfig), ("pqn", PQNConfig)):
+        entry = get_algo(name)
+        assert entry.kind == "deep" and entry.config_cls is cls
+        for f in dataclasses.fields(cls):
+            assert f.metadata["help"], f.name
+            assert f.default is not dataclasses.MISSING
+
+
+@pytest.mark.parametrize(
+    "kwargs,word",
+    [
+        (dict(gamma=1.5), "gamma"),
+        (dict(net_arch=()), "net_arch"),
+        (dict(loss="l1"), "loss"),
+        (dict(n_step=0), "n_step"),
+        (dict(double="yes"), "double"),
+        (dict(v_min=1.0, v_max=0.0), "v_max"),
+        (dict(tau=0.0), "tau"),
+    ],
+)
+def test_config_validation(kwargs, word):
+    with pytest.raises(QLearnError, match=word):
+        DQNConfig(**kwargs)
+
+
+def test_pqn_config_validation():
+    with pytest.raises(QLearnError, match="num_minibatches"):
+        PQNConfig(num_envs=3, num_steps=5, num_minibatches=4)
+
+
+def test_unknown_hyperparameter_and_zoo_spellings():
+    with pytest.raises(QLearnError, match="Did you mean 'learning_rate'"):
+        train_deep("CartPole-v1", "dqn", steps=10, learning_rat=0.1)
+    with pytest.raises(QLearnError, match="Unknown JAX env"):
+        train_deep("CartPol-v1", "dqn", steps=10)
+    trainer = DeepTrainer(
+        "CartPole-v1", "dqn", n_timesteps=100, policy="MlpPolicy", policy_kwargs="dict(net_arch=[32, 32])"
+    )
+    assert trainer.config.net_arch == (32, 32) and trainer.steps == 100
+
+
+def test_seeds_differ_and_same_seed_is_identical():
+    run = train_deep("CartPole-v1", "dqn", steps=400, seeds=2, seed=3, chunk_steps=200, **TINY)
+    again = train_deep("CartPole-v1", "dqn", steps=400, seeds=2, seed=3, chunk_steps=200, **TINY)
+    assert any(not np.array_equal(a, b) for a, b in zip(_leaves(run, 0), _leaves(run, 1)))
+    for s in range(2):
+        for a, b in zip(_leaves(run, s), _leaves(again, s)):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(run.episode_returns, again.episode_returns)
+    assert run.episode_returns.shape[0] == 2 and np.all(run.num_episodes > 5)
+    assert not np.array_equal(run.episode_returns[0, :5], run.episode_returns[1, :5])
+    # metrics per chunk
+    m = run.metrics[-1]
+    assert m["step"] == 400 and m["loss"] is not None and m["epsilon"] < 1 and m["q_mean"] is not None
+    # predict: one observation -> int, a batch -> array; evaluate -> (seeds, episodes)
+    obs = np.zeros(4, np.float32)
+    assert run.predict(obs) in (0, 1)
+    assert run.predict(np.zeros((3, 4)), seed_index=1).shape == (3,)
+    with pytest.raises(QLearnError, match="obs must have shape"):
+        run.predict(np.zeros(5))
+    returns = run.evaluate(episodes=3)
+    assert returns.shape == (2, 3) and np.all(returns >= 8)
+
+
+def test_checkpoint_resume_is_bit_identical(tmp_path):
+    kw = dict(steps=600, seeds=2, seed=1, chunk_steps=200, **TINY)
+    full = DeepTrainer("CartPole-v1", "dqn", **kw)
+    full.train()
+    part = DeepTrainer("CartPole-v1", "dqn", **kw)
+    part.run_chunk()
+    part.checkpoint(tmp_path / "ck")
+    resumed = DeepTrainer.restore(tmp_path / "ck")
+    assert resumed.step == 200
+    run = resumed.train()
+    for a, b in zip(jax.tree.leaves(full.carry), jax.tree.leaves(resumed.carry)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(run.episode_returns, full.result().episode_returns)
+    assert len(run.metrics) == 3
+    # a trainer checkpoint also loads as a run
+    assert load_deep(tmp_path / "ck").steps == 200
+
+
+def test_save_load_roundtrip(tmp_path):
+    run = train_deep("CartPole-v1", "dqn", steps=200, seeds=2, chunk_steps=200, **TINY)
+    run.save(tmp_path / "run")
+    back = load_deep(tmp_path / "run")
+    obs = np.random.default_rng(0).normal(size=(16, 4)).astype(np.float32)
+    for s in range(2):
+        np.testing.assert_array_equal(run.q_values(obs, s), back.q_values(obs, s))
+    np.testing.assert_array_equal(run.episode_returns, back.episode_returns)
+    assert back.config == run.config and back.algo == "dqn"
+
+
+def test_all_options_together():
+    run = train_deep(
+        "CartPole-v1", "dqn", steps=300, seeds=1, chunk_steps=300, double=True, dueling=True, n_step=3,
+        prioritized=True, distributional=True, num_atoms=11, v_min=0.0, v_max=50.0, tau=0.5, num_envs=2,
+        **{**TINY, "loss": "mse"},
+    )
+    assert run.metrics[-1]["loss"] is not None and np.isfinite(run.metrics[-1]["loss"])
+    q = run.q_values(np.zeros((2, 4)))
+    assert q.shape == (2, 2) and np.all((q >= 0) & (q <= 50))
+
+
+def test_divergence_stops_with_the_step():
+    with pytest.raises(QLearnError, match=r"diverged between env steps \d+ and \d+"):
+        train_deep("CartPole-v1", "dqn", steps=400, chunk_steps=200, learning_rate=1e30, max_grad_norm=0.0, **{**TINY, "learning_starts": 16})
+
+
+def test_truncation_bootstraps_and_final_obs_is_stored():
+    """A gymnax time limit of 5 steps: the truncated transition keeps discount γ, its next_obs is
+    the true last observation (not the reset one), and the next stored obs starts a new episode."""
+    env, params = make_jax_env("CartPole-v1")
+    params = params.replace(max_steps_in_episode=5)
+    info = EnvInfo((4,), "float32", 2)
+    config = DQNConfig(learning_starts=10**6, buffer_size=64, net_arch=(8,), exploration_initial_eps=0.0, exploration_final_eps=0.0)
+    agent = make_dqn(config, info, 100)
+    init, run = make_jax_driver(agent, env, params, 1)
+    carry = init(jax.random.split(jax.random.PRNGKey(0), 1))
+    carry, out = run(carry, jax.random.split(jax.random.PRNGKey(1), 1), 0, 0, 12)
+    st = jax.tree.map(lambda x: np.asarray(x[0]), carry.agent.buffer.storage)
+    done = np.asarray(out["done"][0, :, 0])
+    ends = np.flatnonzero(done)
+    assert len(ends) >= 1
+    for t in ends:
+        assert st.discount[t] in (0.0, np.float32(0.99))
+        if out["episode_length"][0, t, 0] == 5:  # truncated by the limit
+            assert np.isclose(st.discount[t], 0.99)
+        assert not np.allclose(st.next_obs[t], st.obs[t + 1])  # next episode starts fresh
+    for t in range(11):
+        if not done[t]:
+            np.testing.assert_array_equal(st.next_obs[t], st.obs[t + 1])
+
+
+def test_pqn_runs_and_seeds_differ():
+    run = train_deep(
+        "CartPole-v1", "pqn", steps=512, seeds=2, chunk_steps=256, num_envs=4, num_steps=16,
+        num_minibatches=4, num_epochs=2, net_arch=(16,),
+    )
+    assert len(run.metrics) == 2 and run.metrics[-1]["loss"] is not None
+    assert any(not np.array_equal(a, b) for a, b in zip(_leaves(run, 0), _leaves(run, 1)))
+    assert run.evaluate(episodes=2).shape == (2, 2)

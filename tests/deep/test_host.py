@@ -1,0 +1,89 @@
+"""The Gymnasium host loop: autoreset (SAME_STEP), terminated vs truncated, same agent functions."""
+
+import gymnasium as gym
+import jax
+import numpy as np
+import pytest
+
+from qlearn.errors import QLearnError
+from qlearn.train.deep import DeepTrainer, train_deep
+
+
+class Counter(gym.Env):
+    """obs = [t]; reward = t after the step; terminates when t reaches ``end``."""
+
+    observation_space = gym.spaces.Box(-1e3, 1e3, (1,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, end=3, nan_after=None):
+        self.end, self.nan_after, self.t, self.total = end, nan_after, 0, 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.array([0.0], np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        self.total += 1
+        reward = float(self.t)
+        if self.nan_after is not None and self.total > self.nan_after:
+            reward = float("nan")
+        return np.array([self.t], np.float32), reward, self.t >= self.end, False, {}
+
+
+HOST = dict(net_arch=(8,), buffer_size=64, learning_starts=10**6, chunk_steps=10, gamma=0.5)
+
+
+def _storage(trainer):
+    return jax.tree.map(lambda x: np.asarray(x[0]), trainer.carry.agent.buffer.storage)
+
+
+def test_termination_stores_final_obs_and_no_bootstrap():
+    tr = DeepTrainer(Counter(end=3), "dqn", steps=10, **HOST)
+    tr.run_chunk()
+    st = _storage(tr)
+    np.testing.assert_array_equal(st.obs[:7, 0], [0, 1, 2, 0, 1, 2, 0])
+    np.testing.assert_array_equal(st.next_obs[:7, 0], [1, 2, 3, 1, 2, 3, 1])  # 3 = the true final obs
+    np.testing.assert_allclose(st.discount[:7], [0.5, 0.5, 0.0, 0.5, 0.5, 0.0, 0.5])
+    np.testing.assert_array_equal(st.reward[:7], [1, 2, 3, 1, 2, 3, 1])
+    np.testing.assert_array_equal(tr.result().episode_returns[0, :3], [6, 6, 6])
+
+
+def test_truncation_bootstraps():
+    env = gym.wrappers.TimeLimit(Counter(end=100), max_episode_steps=2)
+    tr = DeepTrainer(env, "dqn", steps=6, **HOST)
+    tr.run_chunk()
+    st = _storage(tr)
+    np.testing.assert_array_equal(st.next_obs[:6, 0], [1, 2, 1, 2, 1, 2])
+    np.testing.assert_allclose(st.discount[:6], 0.5)  # a time limit is not a terminal state
+
+
+def test_n_step_window_in_host_loop():
+    tr = DeepTrainer(Counter(end=3), "dqn", steps=10, n_step=2, **HOST)
+    tr.run_chunk()
+    st = _storage(tr)
+    # windows start at t=0: (r1 + .5 r2, γ²), (r2 + .5 r3 terminal -> 0), (r3 only, terminal), ...
+    np.testing.assert_allclose(st.reward[:4], [2.0, 3.5, 3.0, 2.0])
+    np.testing.assert_allclose(st.discount[:4], [0.25, 0.0, 0.0, 0.25])
+    np.testing.assert_array_equal(st.next_obs[:4, 0], [2, 3, 3, 2])
+
+
+def test_host_nan_stops_with_step():
+    with pytest.raises(QLearnError, match="diverged between env steps 0 and 10"):
+        train_deep(Counter(end=5, nan_after=3), "dqn", steps=20, **{**HOST, "learning_starts": 2, "batch_size": 2, "train_freq": 1})
+
+
+def test_gymnasium_by_name_trains_and_evaluates():
+    run = train_deep(
+        "gymnasium:CartPole-v1", "dqn", steps=300, seeds=2, chunk_steps=150, net_arch=(16,), learning_starts=100,
+        batch_size=16, train_freq=4, gradient_steps=1,
+    )
+    assert run.env == "gymnasium:CartPole-v1" and run.metrics[-1]["loss"] is not None
+    assert run.evaluate(episodes=2).shape == (2, 2)
+    assert run.predict(np.zeros(4, np.float32)) in (0, 1)
+
+
+def test_non_discrete_action_space_is_rejected():
+    with pytest.raises(QLearnError, match="Discrete action space"):
+        train_deep("gymnasium:Pendulum-v1", "dqn", steps=10)
