@@ -226,3 +226,11 @@ def test_unknown_algorithm_suggests_the_closest():
 def test_ucb_q_without_horizon_on_an_unlimited_env_is_refused():
     with pytest.raises(QLearnError, match="horizon"):
         ql.train(chain(), algo="ucb-q", episodes=5)
+
+
+def test_expected_sarsa_with_greedy_policy_matches_q_learning():
+    kw = dict(steps=3000, epsilon=0.0, alpha=0.3, gamma=0.9, seed=4)
+    a = ql.train(chain(4), algo="q-learning", **kw)
+    b = ql.train(chain(4), algo="expected-sarsa", **kw)
+    np.testing.assert_allclose(a.q, b.q, rtol=1e-6)
+    assert np.abs(a.q).max() > 0.5  # it learned something
