@@ -569,7 +569,7 @@ def _drive(args, out: Output, rundir, start, *, env, env_name: str, algo: str, b
     tb_dir = rundir.tensorboard_path if args.tensorboard else None
     log = MetricsLog(rundir.metrics_path, tensorboard_dir=tb_dir)
     progress = Progress(budget=budget, seeds=seeds, enabled=not args.quiet and sys.stderr.isatty(),
-                        label=f"{algo} on {env_name}")
+                        label=algo)
 
     def on_first(trainer):
         config = rundir.read_config()
@@ -776,13 +776,13 @@ class Progress:
         from rich.progress import BarColumn, Progress as RichProgress, TextColumn, TimeElapsedColumn
 
         self._progress = RichProgress(
-            TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+            TextColumn("{task.description}"), BarColumn(bar_width=12), TextColumn("{task.percentage:>3.0f}%"),
             TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
             console=Console(stderr=True), transient=False,
         )
         self._progress.__enter__()
         total = self.budget.get("steps") or self.budget.get("episodes") or 1
-        self._task = self._progress.add_task(self.label, total=total, info="compiling…")
+        self._task = self._progress.add_task(self.label, total=total, info="compiling (a few seconds)…")
         return self
 
     def __exit__(self, *exc):
@@ -800,15 +800,24 @@ class Progress:
         dt = time.monotonic() - t0
         rate = (step - s0) * self.seeds / dt if dt > 0 and step > s0 else None
         ret = _first(record, "recent_return", "mean_return", "return_mean", "episode_return")
-        parts = [f"step {step:,}"]
+        parts = [f"{_si(step)} steps"]
         if episodes is not None:
-            parts.append(f"episodes {int(episodes):,}")
+            parts.append(f"{_si(episodes)} ep")
         if ret is not None:
             parts.append(f"return {ret:.3g}")
         if rate:
-            parts.append(f"{rate:,.0f} steps/s")
+            parts.append(f"{_si(rate)} steps/s")
         completed = step if self.budget.get("steps") else (episodes if episodes is not None else 0)
-        self._progress.update(self._task, completed=completed, info="  ".join(parts))
+        self._progress.update(self._task, completed=completed, info=" · ".join(parts))
+
+
+def _si(x: float) -> str:
+    """1234567 -> '1.23M' (progress bar numbers that fit a narrow terminal)."""
+    x = float(x)
+    for unit, scale in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
+        if abs(x) >= scale:
+            return f"{x / scale:.3g}{unit}"
+    return f"{x:.0f}"
 
 
 def _first(record: dict[str, Any], *keys: str) -> Any:
