@@ -234,3 +234,10 @@ def test_expected_sarsa_with_greedy_policy_matches_q_learning():
     b = ql.train(chain(4), algo="expected-sarsa", **kw)
     np.testing.assert_allclose(a.q, b.q, rtol=1e-6)
     assert np.abs(a.q).max() > 0.5  # it learned something
+
+
+def test_episode_budget_on_a_continuing_task_is_refused():
+    with pytest.raises(QLearnError, match="steps budget"):
+        ql.train("sutton-barto-3.5", episodes=10)
+    run = ql.train("sutton-barto-3.5", steps=1000)
+    assert run.num_episodes[0] == 0 and run.episode_returns.shape == (1, 0)

@@ -185,6 +185,11 @@ class TabularTrainer:
             self.max_steps = self.steps_budget
 
         mdp = self.mdp
+        if self.episodes_budget and mdp.time_limit is None and algo != "ucb-q" and not mdp.terminates.any():
+            raise QLearnError(
+                f"env '{mdp.name}' never ends an episode (no terminal transition and no time limit); "
+                "give a steps budget (steps=N) instead of episodes."
+            )
         S, A = mdp.num_states, mdp.num_actions
         H = 1
         limit = mdp.time_limit or 0
