@@ -533,6 +533,13 @@ def _resume(args: argparse.Namespace, out: Output) -> int:
 
     rundir = RunDir.open(args.resume)
     config = rundir.read_config()
+    if rundir.summary_path.is_file():
+        summary = rundir.read_summary()
+        if summary.get("status") == "complete":
+            out.note(f"The run in {rundir.path} is already complete; nothing to resume.")
+            out.print(f"Run in {rundir.path} is complete (see {rundir.summary_path}).")
+            out.result(summary)
+            return 0
     if not rundir.has_checkpoint() or not config.get("trainer"):
         raise QLearnError(f"'{rundir.path}' has no checkpoint to resume from.")
     trainer = restore_trainer(config["trainer"], rundir.checkpoint_path)
@@ -595,7 +602,8 @@ def _drive(args, out: Output, rundir, start, *, env, env_name: str, algo: str, b
         return EXIT_INTERRUPTED
     finally:
         signal.signal(signal.SIGINT, previous) if previous is not None else None
-    if recorder.stop_requested:
+    stopped_early = recorder.stop_requested and not bool(getattr(recorder.trainer, "done", False))
+    if stopped_early:
         log.close()
         step = recorder.checkpoint_step
         print(f"interrupted at step {step}; checkpoint written to {rundir.checkpoint_path}; "

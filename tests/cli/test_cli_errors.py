@@ -115,6 +115,7 @@ def test_truncated_and_unknown_version_checkpoints(cli):
     npz = Path("run") / record["arrays_file"]
     npz.write_bytes(npz.read_bytes()[:100])
     assert_one_sentence(cli("eval", "run", "--exact"), "missing or truncated")
+    Path("run/summary.json").unlink()  # as if interrupted: --resume must read the checkpoint
     assert_one_sentence(cli("train", "--resume", "run"), "missing or truncated")
     Path("run/config.json").write_text('{"format": "qlearn-run", "format_version": 2}')
     assert_one_sentence(cli("train", "--resume", "run"), "format version 2; this qlearn reads version 1")
