@@ -474,6 +474,8 @@ def _validate_budget(args: argparse.Namespace, kind: str) -> tuple[int | None, i
     if args.steps is not None:
         check_range("--steps", args.steps, 1, None, integer=True)
         return args.steps, None
+    if args.episodes is not None and kind != "tabular":
+        raise QLearnError("deep algorithms take a --steps budget, not --episodes.")
     if args.episodes is not None:
         check_range("--episodes", args.episodes, 1, None, integer=True)
         return None, args.episodes
@@ -490,8 +492,10 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
     hyper = hyperparameters_from_args(args, entry.config_cls)
     config = entry.config_cls(**hyper)  # validates every value before anything is written
     if entry.kind == "deep" and not (args.grid or args.start or args.walls or args.env_arg):
+        from qlearn.train.deep import resolve_env
+
         env_name = args.env or DEFAULT_DEEP_ENV
-        env = env_name  # the deep trainer resolves JAX (gymnax) names and gymnasium:ID itself
+        env = resolve_env(env_name)  # JAX (gymnax) names and gymnasium:ID; fails here, before any file
     else:
         env, env_name = build_env(args)
     if entry.kind == "tabular" and not is_finite(env):
@@ -523,8 +527,12 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
         return ql.train(env, algo=entry.name, steps=steps, episodes=episodes, seeds=args.seeds,
                         seed=args.seed, callback=callback, **hyper)
 
-    return _drive(args, out, rundir, start, env=env, env_name=env_name, algo=entry.name, budget=budget,
-                  seeds=args.seeds)
+    try:
+        return _drive(args, out, rundir, start, env=env, env_name=env_name, algo=entry.name, budget=budget,
+                      seeds=args.seeds)
+    except BaseException:
+        rundir.discard_if_unused()  # a run that failed before its first checkpoint leaves nothing behind
+        raise
 
 
 def _resume(args: argparse.Namespace, out: Output) -> int:
@@ -650,7 +658,7 @@ def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out
 
     returns = np.atleast_2d(np.asarray(run.episode_returns, dtype=float))
     lengths = getattr(run, "episode_lengths", None)
-    log.log_many(episode_records(returns, lengths))
+    log.log_many(episode_records(returns, lengths), step_key="episode")
     try:
         run.save(rundir.path)
     except OSError as e:
@@ -734,7 +742,7 @@ def _print_train_result(out: Output, run, env, env_name: str, algo: str, summary
     budget = f"{eps[0]} episodes" if len(set(eps)) == 1 else f"{min(eps)}–{max(eps)} episodes"
     out.print(f"{algo} on {env_name}: {seeds} seed{'s' * (seeds > 1)}, {budget} each")
     if hasattr(run, "greedy_policy"):
-        policy = np.atleast_2d(np.asarray(run.greedy_policy()))[0]
+        policy = first_step(np.atleast_2d(np.asarray(run.greedy_policy()))[0])  # UCB-Q: its first step
         layout = layout_of(env)
         out.print("")
         if layout is not None:

@@ -121,6 +121,19 @@ def test_truncated_and_unknown_version_checkpoints(cli):
     assert_one_sentence(cli("train", "--resume", "run"), "format version 2; this qlearn reads version 1")
 
 
+def test_a_run_that_fails_before_its_first_checkpoint_leaves_nothing(cli):
+    assert_one_sentence(cli("train", "--algo", "ucb-q", *FAST, "--out", "u"), "ucb-q needs a horizon")
+    assert not Path("u").exists()
+    assert cli("train", "--algo", "ucb-q", *FAST, "--horizon", "10", "--out", "u").code == 0
+
+
+def test_deep_mistakes_are_caught_before_any_file(cli):
+    assert_one_sentence(cli("train", "Nope-v1", "--algo", "dqn", "--out", "d"), "Did you mean 'CartPole-v1'?")
+    assert_one_sentence(cli("train", "--algo", "dqn", "--episodes", "5", "--out", "d"), "take a --steps budget")
+    assert_one_sentence(cli("train", "--algo", "dqn", "--net-arch", "a,b", "--out", "d"), "--net-arch must be integers")
+    assert not Path("d").exists()
+
+
 def test_an_existing_run_is_not_overwritten(cli):
     assert cli("train", *FAST, "--out", "same").code == 0
     assert_one_sentence(cli("train", *FAST, "--out", "same"), "already holds a run; continue it with --resume same")

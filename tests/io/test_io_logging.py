@@ -46,6 +46,9 @@ def test_tensorboard_event_files(tmp_path):
     pytest.importorskip("tensorboardX")
     log = MetricsLog(tmp_path / "m.jsonl", tensorboard_dir=tmp_path / "tb")
     log.log({"type": "chunk", "mean_return": 1.5, "note": "x"}, step=100)
+    log.log_many([{"type": "episode", "episode": 1, "return_mean": 0.5},
+                  {"type": "episode", "episode": [2, 3], "return_mean": 0.7}], step_key="episode")
     log.close()
+    assert len(read_metrics(tmp_path / "m.jsonl")) == 3
     events = list((tmp_path / "tb").glob("events.out.tfevents.*"))
     assert len(events) == 1 and events[0].stat().st_size > 0

@@ -56,15 +56,27 @@ class MetricsLog:
         self._file.write(json.dumps(record, sort_keys=True) + "\n")
         self._file.flush()
         if self._tb is not None and step is not None:
-            prefix = record.get("type", "train")
-            for key, value in record.items():
-                if isinstance(value, (int, float)) and not isinstance(value, bool) and key not in ("type",):
-                    self._tb.add_scalar(f"{prefix}/{key}", value, global_step=int(step))
+            self._scalars(record, step)
 
-    def log_many(self, records: list[dict[str, Any]]) -> None:
-        """Write many records with one flush (per-episode aggregates at the end of a run)."""
-        self._file.write("".join(json.dumps(json_safe(r), sort_keys=True) + "\n" for r in records))
+    def log_many(self, records: list[dict[str, Any]], *, step_key: str | None = None) -> None:
+        """Write many records with one flush (per-episode aggregates at the end of a run); with
+        TensorBoard, ``record[step_key]`` is each record's step there."""
+        records = [json_safe(r) for r in records]
+        self._file.write("".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
         self._file.flush()
+        if self._tb is not None and step_key is not None:
+            for record in records:
+                step = record.get(step_key)
+                if isinstance(step, list):  # a bin [first, last]
+                    step = step[-1]
+                if isinstance(step, int):
+                    self._scalars(record, step)
+
+    def _scalars(self, record: dict[str, Any], step: int) -> None:
+        prefix = record.get("type", "train")
+        for key, value in record.items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                self._tb.add_scalar(f"{prefix}/{key}", value, global_step=int(step))
 
     def close(self) -> None:
         self._file.close()

@@ -174,6 +174,23 @@ class RunDir:
 
         return (self.checkpoint_path / META_NAME).is_file()
 
+    def discard_if_unused(self) -> None:
+        """Remove what a fresh run wrote if it never reached a checkpoint (so --out can be reused)."""
+        if self.has_checkpoint():
+            return
+        import shutil
+
+        for name in (CONFIG, METRICS, SUMMARY):
+            try:
+                (self.path / name).unlink()
+            except OSError:
+                pass
+        shutil.rmtree(self.tensorboard_path, ignore_errors=True)
+        try:
+            self.path.rmdir()  # only if empty: never delete what someone else put there
+        except OSError:
+            pass
+
     def truncate_metrics(self, step: int) -> None:
         """Keep the chunk records up to ``step`` (the checkpoint's); drop everything after it."""
         kept = [r for r in read_metrics(self.metrics_path) if r.get("type") == "chunk" and r.get("step", 0) <= step]
