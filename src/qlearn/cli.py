@@ -294,13 +294,9 @@ def build_env(args: argparse.Namespace) -> tuple[Any, str]:
 
 
 def layout_of(env: Any):
+    """The grid layout of a grid world (for drawing), or None for other environments."""
     layout = getattr(env, "layout", None)
-    if callable(layout):
-        try:
-            return layout()
-        except Exception:  # noqa: BLE001 - drawing is optional; a grid that cannot say its layout is drawn as a table
-            return None
-    return None
+    return layout() if callable(layout) else None
 
 
 def is_finite(env: Any) -> bool:
@@ -313,17 +309,20 @@ def is_finite(env: Any) -> bool:
 def exact_values(mdp: Any, policies: np.ndarray, gamma: float) -> dict[str, Any]:
     """Exact expected discounted return from the start distribution: each policy vs the optimum.
 
-    Both sides use the MDP's time limit as the horizon when it has one (``qlearn.solve`` with
-    ``horizon=time_limit`` is then the true optimum), so "optimal" means optimal for the task
-    the agent was trained on.
+    Both sides use the same horizon: the MDP's time limit when it has one, or the length of
+    finite-horizon policies (UCB-Q's (seeds, H, S)); ``qlearn.solve`` with that horizon is then
+    the true optimum, so "optimal" means optimal for the task the agent was trained on.
     """
     import qlearn as ql
 
-    solution = ql.solve(mdp, gamma=gamma, horizon=mdp.time_limit)
-    optimal = float(solution.value)
     policies = np.asarray(policies)
     if policies.ndim == 1:  # one policy; otherwise the first axis is the seeds
         policies = policies[None]
+    horizon = policies.shape[1] if policies.ndim == 3 else mdp.time_limit
+    if policies.ndim == 3 and mdp.time_limit:
+        horizon = min(horizon, mdp.time_limit)
+    solution = ql.solve(mdp, gamma=gamma, horizon=horizon)
+    optimal = float(solution.value)
     values = [float(ql.evaluate_policy(mdp, p, gamma=gamma)) for p in policies]
     values_arr = np.asarray(values)
     tol = 1e-6 * max(1.0, abs(optimal))
@@ -528,11 +527,14 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
                         seed=args.seed, callback=callback, **hyper)
 
     try:
-        return _drive(args, out, rundir, start, env=env, env_name=env_name, algo=entry.name, budget=budget,
+        code = _drive(args, out, rundir, start, env=env, env_name=env_name, algo=entry.name, budget=budget,
                       seeds=args.seeds)
     except BaseException:
         rundir.discard_if_unused()  # a run that failed before its first checkpoint leaves nothing behind
         raise
+    if code == EXIT_INTERRUPTED:
+        rundir.discard_if_unused()
+    return code
 
 
 def _resume(args: argparse.Namespace, out: Output) -> int:
@@ -560,10 +562,6 @@ def _resume(args: argparse.Namespace, out: Output) -> int:
     out.note(f"Resuming {config['algo']} on {config['env']} at step {step} in {rundir.path}")
 
     def start(callback):
-        if hasattr(callback, "chunks"):
-            callback.chunks = len(kept)
-            if kept:
-                callback._wall_offset = float(kept[-1].get("wall_seconds") or 0.0)
         while not trainer.done:
             metrics = trainer.run_chunk()
             if callback(trainer, metrics) is False:
@@ -571,13 +569,18 @@ def _resume(args: argparse.Namespace, out: Output) -> int:
         return trainer.result()
 
     budget = {"steps": config.get("steps"), "episodes": config.get("episodes")}
+    wall = float(kept[-1].get("wall_seconds") or 0.0) if kept else 0.0
     return _drive(args, out, rundir, start, env=env, env_name=config["env"], algo=config["algo"], budget=budget,
-                  seeds=int(config.get("seeds", 1)), resumed_from=step)
+                  seeds=int(config.get("seeds", 1)), resumed_from=step, chunk_index=len(kept), wall_offset=wall)
 
 
 def _drive(args, out: Output, rundir, start, *, env, env_name: str, algo: str, budget: dict, seeds: int,
-           resumed_from: int | None = None) -> int:
-    """Run training with logging, progress, interval checkpoints and Ctrl-C; then write results."""
+           resumed_from: int | None = None, chunk_index: int = 0, wall_offset: float = 0.0) -> int:
+    """Run training with logging, progress, interval checkpoints and Ctrl-C; then write results.
+
+    ``start(callback)`` trains (calling ``callback(trainer, metrics)`` between chunks) and returns
+    the Run; ``chunk_index`` / ``wall_offset`` continue the chunk count and clock of a resumed run.
+    """
     from qlearn.io.logging import MetricsLog
     from qlearn.io.rundir import Recorder, trainer_name
 
@@ -586,30 +589,30 @@ def _drive(args, out: Output, rundir, start, *, env, env_name: str, algo: str, b
     progress = Progress(budget=budget, seeds=seeds, enabled=not args.quiet and sys.stderr.isatty(),
                         label=algo)
 
-    def on_first(trainer):
-        config = rundir.read_config()
-        if config.get("trainer") != trainer_name(trainer):
-            config["trainer"] = trainer_name(trainer)
-            for key in ("format", "format_version", "qlearn_version"):
-                config.pop(key, None)
-            rundir.write_config(config)
+    def record_trainer(trainer):  # --resume restores this class
+        if rundir.read_config().get("trainer") != trainer_name(trainer):
+            rundir.update_config(trainer=trainer_name(trainer))
 
     recorder = Recorder(rundir, log, checkpoint_every=args.checkpoint_every, progress=progress.update,
-                        on_first_chunk=on_first)
+                        on_first_chunk=record_trainer, chunk_index=chunk_index, wall_offset=wall_offset)
     previous = _install_sigint(recorder, out)
     t0 = time.monotonic()
     try:
         with progress:
             run = start(recorder)
     except KeyboardInterrupt:
-        # A second Ctrl-C (or one outside a chunk boundary): keep the last good checkpoint.
+        # A second Ctrl-C, mid-chunk: the trainer's state is not trusted; the last checkpoint stays.
         log.close()
-        where = f" (last checkpoint at step {recorder.checkpoint_step})" if recorder.checkpoint_step is not None else ""
-        print(f"interrupted{where}; resume with: qlearn train --resume {rundir.path}", file=sys.stderr)
+        if rundir.has_checkpoint():
+            print(f"interrupted; the last checkpoint is kept; resume with: qlearn train --resume {rundir.path}",
+                  file=sys.stderr)
+        else:
+            print("interrupted before the first checkpoint; nothing to resume.", file=sys.stderr)
         out.result({"status": "interrupted", "run_dir": str(rundir.path), "checkpoint_step": recorder.checkpoint_step})
         return EXIT_INTERRUPTED
     finally:
-        signal.signal(signal.SIGINT, previous) if previous is not None else None
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     stopped_early = recorder.stop_requested and not bool(getattr(recorder.trainer, "done", False))
     if stopped_early:
         log.close()

@@ -160,6 +160,13 @@ class RunDir:
             )
         return config
 
+    def update_config(self, **changes: Any) -> None:
+        config = self.read_config()
+        config.update(changes)
+        for key in ("format", "format_version", "qlearn_version"):  # write_config sets these
+            config.pop(key, None)
+        self.write_config(config)
+
     def write_summary(self, summary: dict[str, Any]) -> None:
         self._write_json(self.summary_path, summary)
 
