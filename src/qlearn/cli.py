@@ -656,8 +656,8 @@ def _install_sigint(recorder, out: Output):
 def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out: Output,
                plots: bool = True) -> dict[str, Any]:
     """Save the finished Run, log per-episode aggregates, draw the plots, print the result; return the summary."""
-    from qlearn.io.rundir import LEARNING_CURVE, Q_VALUES, episode_records, final_returns
-    from qlearn.io.rundir import os_error_sentence
+    from qlearn.io.checkpoint import META_NAME
+    from qlearn.io.rundir import episode_records, final_returns, os_error_sentence
 
     returns = np.atleast_2d(np.asarray(run.episode_returns, dtype=float))
     lengths = getattr(run, "episode_lengths", None)
@@ -686,12 +686,10 @@ def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out
     mdp = getattr(run, "mdp", None)
     exact = None
     if mdp is not None and hasattr(run, "greedy_policy"):
-        gamma = float(run.config.get("gamma", 0.9)) if isinstance(getattr(run, "config", None), dict) else 0.9
-        policies = np.asarray(run.greedy_policy())
-        exact = exact_values(mdp, policies, gamma)
+        exact = exact_values(mdp, np.asarray(run.greedy_policy()), float(run.config["gamma"]))
         summary.update({k: v for k, v in exact.items() if k != "solution"})
     paths = {"run_dir": str(rundir.path), "config": str(rundir.config_path), "metrics": str(rundir.metrics_path),
-             "summary": str(rundir.summary_path), "checkpoint": str(rundir.checkpoint_path)}
+             "summary": str(rundir.summary_path), "checkpoint": str(rundir.checkpoint_path / META_NAME)}
     if plots:
         paths.update(draw_plots(rundir.path, run, env=env, env_name=env_name, algo=algo,
                                 solution=exact["solution"] if exact else None))
@@ -787,6 +785,7 @@ class Progress:
         self._task = None
         self._t0 = time.monotonic()
         self._first_step = None
+        self._episodes = 0.0
 
     def __enter__(self):
         if not self.enabled:
@@ -812,13 +811,17 @@ class Progress:
         if self._progress is None:
             return
         step = int(record.get("step", 0))
-        episodes = _first(record, "episodes", "episodes_min", "num_episodes")
+        if "chunk_episodes" in record:  # tabular: "episodes" is the running mean per seed
+            episodes = _first(record, "episodes")
+        else:  # deep: "episodes" counts this chunk's episodes over all seeds
+            self._episodes += (_first(record, "episodes") or 0) / self.seeds
+            episodes = self._episodes
         if self._first_step is None:
             self._first_step = (step, time.monotonic())
         s0, t0 = self._first_step
         dt = time.monotonic() - t0
         rate = (step - s0) * self.seeds / dt if dt > 0 and step > s0 else None
-        ret = _first(record, "recent_return", "mean_return", "return_mean", "episode_return")
+        ret = _first(record, "mean_return", "return_mean")
         parts = [f"{_si(step)} steps"]
         if episodes is not None:
             parts.append(f"{_si(episodes)} ep")
@@ -881,7 +884,7 @@ def cmd_eval(argv: list[str]) -> int:
         mdp = getattr(run, "mdp", None)
         if mdp is None:
             raise QLearnError(f"--exact needs a finite environment; the run in '{args.dir}' has none.")
-        gamma = float(run.config.get("gamma", 0.9))
+        gamma = float(run.config["gamma"])
         exact = exact_values(mdp, np.asarray(run.greedy_policy()), gamma)
         result.update({k: v for k, v in exact.items() if k != "solution"})
         result["mode"] = "exact"
@@ -983,7 +986,7 @@ def cmd_plot(argv: list[str]) -> int:
     solution = None
     mdp = getattr(run, "mdp", None)
     if mdp is not None and layout_of(env) is not None:
-        solution = ql.solve(mdp, gamma=float(run.config.get("gamma", 0.9)))
+        solution = ql.solve(mdp, gamma=float(run.config["gamma"]))
     paths = draw_plots(Path(args.dir), run, env=env, env_name=env_name, algo=algo, solution=solution)
     for key, path in paths.items():
         out.print(f"{key.replace('_', ' ')}: {path}")

@@ -10,9 +10,10 @@ def test_si_numbers_fit_a_narrow_terminal():
 def test_progress_shows_steps_episodes_return_and_rate_on_stderr(capsys):
     progress = Progress(budget={"steps": 30_000, "episodes": None}, seeds=2, enabled=True, label="q-learning")
     with progress:
-        progress.update(None, {"step": 10_000, "episodes": 2500.0, "mean_return": 0.5})
+        # tabular chunk metrics: "episodes" is the running mean per seed
+        progress.update(None, {"step": 10_000, "episodes": 2500.0, "chunk_episodes": 5000, "mean_return": 0.5})
         progress._first_step = (progress._first_step[0], progress._first_step[1] - 1.0)  # one second ago
-        progress.update(None, {"step": 30_000, "episodes": 7400.0, "mean_return": 0.97})
+        progress.update(None, {"step": 30_000, "episodes": 7400.0, "chunk_episodes": 9800, "mean_return": 0.97})
     captured = capsys.readouterr()
     assert captured.out == ""
     line = captured.err.strip().splitlines()[-1]
@@ -26,3 +27,12 @@ def test_disabled_progress_prints_nothing(capsys):
     with progress:
         progress.update(None, {"step": 10})
     assert capsys.readouterr() == ("", "")
+
+
+def test_deep_chunks_count_their_own_episodes(capsys):
+    progress = Progress(budget={"steps": 2000, "episodes": None}, seeds=2, enabled=True, label="dqn")
+    with progress:
+        progress.update(None, {"step": 1000, "episodes": 30, "return_mean": 9.5})
+        progress.update(None, {"step": 2000, "episodes": 10, "return_mean": 50.0})
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "20 ep" in line and "return 50" in line  # (30 + 10) episodes over 2 seeds

@@ -266,7 +266,6 @@ class Recorder:
         self.trainer: Any = None
         self.chunks = chunk_index
         self.stop_requested = False
-        self.between_chunks = True  # False while a jitted chunk may be running
         self._last_checkpoint = time.monotonic()
         self._start = time.monotonic()
         self._wall_offset = wall_offset
@@ -281,7 +280,6 @@ class Recorder:
         self.stop_requested = True
 
     def __call__(self, trainer: Any, metrics: dict[str, Any]) -> bool:
-        self.between_chunks = True
         if self.trainer is None and self._on_first_chunk is not None:
             self._on_first_chunk(trainer)
         self.trainer = trainer
@@ -295,10 +293,7 @@ class Recorder:
         done = bool(getattr(trainer, "done", False))
         if not done and (self.stop_requested or time.monotonic() - self._last_checkpoint >= self.checkpoint_every):
             self.checkpoint()
-        if self.stop_requested:
-            return False
-        self.between_chunks = False
-        return True
+        return not self.stop_requested
 
     def checkpoint(self) -> None:
         if self.trainer is None:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qlearn.envs.protocol import GRID_ACTIONS, GridLayout
+from qlearn.envs.protocol import GridLayout
 
 # Grid actions (up, down, left, right, then the king moves) as (dx, dy); image y grows downwards.
 _D = 0.7071
@@ -283,7 +283,3 @@ def _draw_cells(ax, layout, policy, grid_values, vmin, vmax, fontsize) -> None:
                 ax.add_patch(Rectangle((c - 0.45, r - 0.45), 0.9, 0.9, fill=False, edgecolor="#e53935", lw=2.2))
                 ax.text(c + 0.42, r - 0.42, f"{float(layout.values[r, c]):+g}", ha="right", va="top",
                         color="#e53935", fontsize=fontsize * 0.8, weight="bold")
-
-
-def action_names_for(num_actions: int) -> tuple[str, ...]:
-    return GRID_ACTIONS if num_actions == 4 else tuple(str(a) for a in range(num_actions))
