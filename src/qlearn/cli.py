@@ -947,9 +947,11 @@ def cmd_solve(argv: list[str]) -> int:
         out.print(render_values(layout, v, title="V* (optimal state values):"))
         out.print("")
         out.print(render_policy(layout, policy, title="An optimal policy π*:", arrows=getattr(env, "action_arrows", None)))
-    else:
+    elif mdp.num_states <= 200:
         out.print("An optimal policy π* (state: action):")
-        out.print(render_policy_table(policy, action_names=getattr(env, "action_names", None)))
+        out.print(render_policy_table(first_step(policy), action_names=getattr(env, "action_names", None)))
+    else:
+        out.print(f"(π* has {mdp.num_states} states; see --json.)")
     if mdp.num_states <= 64:
         out.print("")
         out.print(render_q_table(q, layout=layout, action_names=getattr(env, "action_names", None),
