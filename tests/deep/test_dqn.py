@@ -89,7 +89,7 @@ def test_seeds_differ_and_same_seed_is_identical():
 
 
 def test_checkpoint_resume_is_bit_identical(tmp_path):
-    kw = dict(steps=600, seeds=2, seed=1, chunk_steps=200, **TINY)
+    kw = dict(steps=400, seeds=2, seed=1, chunk_steps=200, **TINY)  # the same program as above: cached
     full = DeepTrainer("CartPole-v1", "dqn", **kw)
     full.train()
     part = DeepTrainer("CartPole-v1", "dqn", **kw)
@@ -101,13 +101,13 @@ def test_checkpoint_resume_is_bit_identical(tmp_path):
     for a, b in zip(jax.tree.leaves(full.carry), jax.tree.leaves(resumed.carry)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     np.testing.assert_array_equal(run.episode_returns, full.result().episode_returns)
-    assert len(run.metrics) == 3
+    assert len(run.metrics) == 2
     # a trainer checkpoint also loads as a run
     assert load_deep(tmp_path / "ck").steps == 200
 
 
 def test_save_load_roundtrip(tmp_path):
-    run = train_deep("CartPole-v1", "dqn", steps=200, seeds=2, chunk_steps=200, **TINY)
+    run = train_deep("CartPole-v1", "dqn", steps=400, seeds=2, chunk_steps=200, **TINY)
     run.save(tmp_path / "run")
     back = load_deep(tmp_path / "run")
     obs = np.random.default_rng(0).normal(size=(16, 4)).astype(np.float32)

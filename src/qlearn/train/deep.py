@@ -189,6 +189,7 @@ def _derive_keys(seed, seeds: int):
 
 
 _DRIVER_CACHE: dict = {}
+_Q_CACHE: dict = {}
 _EVAL_CACHE: dict = {}
 _DRIVER_CACHE_SIZE = 8
 
@@ -535,9 +536,12 @@ class DeepRun:
             raise QLearnError(
                 f"obs must have shape {shape} or (batch, {', '.join(map(str, shape))}), got {obs.shape}."
             )
-        if "q_fn" not in self._cache:
-            self._cache["q_fn"] = jax.jit(self._agent().q_values)
-        q = np.asarray(self._cache["q_fn"](self._seed_params(seed_index), obs))
+        key = (self.algo, make_config(self.algo, self.config), self.env_info)
+        if key not in _Q_CACHE:
+            if len(_Q_CACHE) >= _DRIVER_CACHE_SIZE:
+                _Q_CACHE.pop(next(iter(_Q_CACHE)))
+            _Q_CACHE[key] = jax.jit(self._agent().q_values)
+        q = np.asarray(_Q_CACHE[key](self._seed_params(seed_index), obs))
         return q[0] if single else q
 
     def predict(self, obs: Any, seed_index: int = 0) -> Any:
@@ -588,8 +592,9 @@ def load_deep(directory, env: Any = None) -> DeepRun:
         metrics=list(meta["metrics"]), wall_seconds=float(meta["wall_seconds"]),
     )
     agent = run._agent()
-    template = jax.vmap(lambda k: agent.params(agent.init(k)))(jax.random.split(jax.random.PRNGKey(0), run.seeds))
-    run.params = unflatten_tree(jax.device_get(template), arrays, "params/")
+    keys = jax.ShapeDtypeStruct((run.seeds, 2), jnp.uint32)
+    template = jax.eval_shape(jax.vmap(lambda k: agent.params(agent.init(k))), keys)  # structure only
+    run.params = unflatten_tree(template, arrays, "params/")
     if env is not None:
         run._env_handle = resolve_env(env)
     return run

@@ -48,26 +48,27 @@ def _help(text: str) -> dict:
 
 @dataclass(frozen=True)
 class DQNConfig:
-    learning_rate: float = field(default=2.3e-3, metadata=_help("Adam step size."))
+    learning_rate: float = field(default=1e-3, metadata=_help("Adam step size."))
     buffer_size: int = field(default=100_000, metadata=_help("Replay buffer capacity in transitions."))
     learning_starts: int = field(default=1_000, metadata=_help("Env steps collected before learning begins."))
-    batch_size: int = field(default=64, metadata=_help("Transitions per gradient step."))
+    batch_size: int = field(default=128, metadata=_help("Transitions per gradient step."))
     tau: float = field(default=1.0, metadata=_help("Target update rate: 1 copies the online net (hard update), <1 is Polyak averaging."))
     gamma: float = field(default=0.99, metadata=_help("Discount factor."))
-    train_freq: int = field(default=16, metadata=_help("Train every this many vector steps."))
-    gradient_steps: int = field(default=8, metadata=_help("Gradient steps per training round."))
+    train_freq: int = field(default=256, metadata=_help("Train every this many vector steps."))
+    gradient_steps: int = field(default=128, metadata=_help("Gradient steps per training round."))
     target_update_interval: int = field(default=10, metadata=_help("Update the target net every this many env steps."))
     exploration_fraction: float = field(default=0.16, metadata=_help("Fraction of the run over which ε decays linearly."))
     exploration_initial_eps: float = field(default=1.0, metadata=_help("Initial ε of ε-greedy exploration."))
     exploration_final_eps: float = field(default=0.04, metadata=_help("Final ε of ε-greedy exploration."))
     max_grad_norm: float = field(default=10.0, metadata=_help("Clip gradients to this global norm (0 disables clipping)."))
-    net_arch: tuple[int, ...] = field(default=(256, 256), metadata=_help("Hidden layer widths of the Q-network MLP."))
+    net_arch: tuple[int, ...] = field(default=(128, 128), metadata=_help("Hidden layer widths of the Q-network MLP."))
+    layer_norm: bool = field(default=True, metadata=_help("LayerNorm after each hidden layer (as PQN)."))
     torso: str = field(default="auto", metadata=_help("Network torso: mlp, conv (3x3x16 for image observations) or auto (conv for 3-D observations)."))
     num_envs: int = field(default=1, metadata=_help("Parallel environments per seed."))
     loss: str = field(default="huber", metadata=_help("TD loss: huber or mse (ignored by distributional, which uses cross-entropy)."))
-    double: bool = field(default=False, metadata=_help("Use Double DQN targets."))
+    double: bool = field(default=True, metadata=_help("Use Double DQN targets."))
     dueling: bool = field(default=False, metadata=_help("Use a dueling head (Q = V + A - mean A)."))
-    n_step: int = field(default=1, metadata=_help("Steps per multi-step return."))
+    n_step: int = field(default=3, metadata=_help("Steps per multi-step return."))
     prioritized: bool = field(default=False, metadata=_help("Use proportional prioritized replay."))
     prioritized_alpha: float = field(default=0.6, metadata=_help("Prioritized replay exponent α (0 = uniform)."))
     prioritized_beta0: float = field(default=0.4, metadata=_help("Initial importance-weight exponent β, annealed to 1 over the run."))
@@ -95,7 +96,7 @@ class DQNConfig:
         check_choice("torso", self.torso, ("auto", "mlp", "conv"))
         check_range("num_envs", self.num_envs, 1, integer=True)
         check_choice("loss", self.loss, ("huber", "mse"))
-        for name in ("double", "dueling", "prioritized", "distributional"):
+        for name in ("double", "dueling", "prioritized", "distributional", "layer_norm"):
             check_bool(name, getattr(self, name))
         check_range("n_step", self.n_step, 1, integer=True)
         check_range("prioritized_alpha", self.prioritized_alpha, 0)
@@ -135,6 +136,7 @@ def make_network(config: DQNConfig, env: EnvInfo) -> QNetwork:
         net_arch=config.net_arch,
         dueling=config.dueling,
         num_atoms=config.num_atoms if config.distributional else 1,
+        layer_norm=config.layer_norm,
         conv=conv,
         obs_ndim=len(env.obs_shape),
     )
