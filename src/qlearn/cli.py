@@ -353,6 +353,22 @@ def optimal_return(mdp: Any, solution: Any) -> float | None:
         return None
 
 
+def optimal_length(mdp: Any, solution: Any) -> float | None:
+    """Expected number of steps per episode under the optimal policy (1 reward per step, γ = 1), if finite."""
+    if mdp is None or solution is None:
+        return None
+    import qlearn as ql
+
+    terminal = mdp.terminal if mdp.terminal.any() else mdp.terminates
+    try:
+        steps = ql.TabularMDP(mdp.transitions, np.ones((mdp.num_states, mdp.num_actions)), terminal=terminal,
+                              initial=mdp.initial, time_limit=mdp.time_limit, action_mask=mdp.action_mask)
+        value = float(ql.evaluate_policy(steps, np.asarray(solution.policy), gamma=1.0))
+    except QLearnError:
+        return None
+    return value if np.isfinite(value) else None
+
+
 def stationary_q(solution: Any) -> np.ndarray:
     """Q* (S, A) of a solution; for a finite-horizon one, the first step's."""
     q = np.asarray(solution.q, dtype=float)
@@ -718,7 +734,8 @@ def draw_plots(directory: Path, run: Any, *, env: Any, env_name: str, algo: str,
                 returns, Path(directory) / LEARNING_CURVE, episode_lengths=getattr(run, "episode_lengths", None),
                 title=f"{algo} on {env_name}: {seeds} seed{'s' * (seeds > 1)}",
                 reference_return=optimal_return(getattr(run, "mdp", None), solution),
-                reference_label="optimal policy's expected return"))
+                reference_length=optimal_length(getattr(run, "mdp", None), solution),
+                reference_label="optimal policy's expected"))
         layout = layout_of(env)
         q = getattr(run, "q", None)
         if layout is not None and q is not None:

@@ -40,3 +40,12 @@ def test_the_picture_and_the_links_exist():
         if not target.startswith("http"):
             path = ROOT / target
             assert path.is_file() or (path.is_dir() and any(path.iterdir())), target
+
+
+def test_the_example_script_runs(tmp_path, monkeypatch, capsys):
+    import runpy
+
+    monkeypatch.chdir(tmp_path)
+    runpy.run_path(str(ROOT / "examples" / "gridworld.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "Learned greedy policy (seed 0):" in out and "of 16 seeds (V* = 0.81)" in out

@@ -34,7 +34,7 @@ def test_learning_curve_png(tmp_path):
     lengths = rng.integers(1, 50, size=(5, 300))
     lengths[2, 250:] = -1
     path = plot_learning_curve(returns, tmp_path / "lc.png", episode_lengths=lengths, title="t",
-                               reference_return=1.0)
+                               reference_return=1.0, reference_length=3.0)
     assert path.read_bytes()[:8] == PNG
     single = plot_learning_curve(returns[:1], tmp_path / "one.png")
     assert single.stat().st_size > 5000

@@ -87,6 +87,7 @@ def plot_learning_curve(
     title: str = "Learning curve",
     smoothing: int | None = None,
     reference_return: float | None = None,
+    reference_length: float | None = None,
     reference_label: str = "optimal policy",
     log_x: bool | None = None,
 ) -> Path:
@@ -100,14 +101,14 @@ def plot_learning_curve(
     returns = np.atleast_2d(np.asarray(episode_returns, dtype=float))
     seeds, episodes = returns.shape
     width = default_smoothing(episodes) if smoothing is None else max(1, int(smoothing))
-    panels = [("return per episode", returns, reference_return)]
+    panels = [("return per episode", returns, reference_return, "return")]
     if episode_lengths is not None:
         lengths = np.atleast_2d(np.asarray(episode_lengths, dtype=float))
         lengths = np.where(lengths < 0, np.nan, lengths)
-        panels.append(("steps per episode", lengths, None))
+        panels.append(("steps per episode", lengths, reference_length, "steps"))
     fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.4 * len(panels)), sharex=True, squeeze=False)
     x = np.arange(1, episodes + 1)
-    for ax, (label, data, ref) in zip(axes[:, 0], panels):
+    for ax, (label, data, ref, ref_what) in zip(axes[:, 0], panels):
         smooth = moving_average(data, width)
         with np.errstate(all="ignore"), _quiet_nan_warnings():
             mean = np.nanmean(smooth, axis=0)
@@ -119,7 +120,7 @@ def plot_learning_curve(
         elif width > 1:
             ax.plot(x, data[0], color="#1565c0", alpha=0.2, lw=0.8, label="raw")
         if ref is not None and np.isfinite(ref):
-            ax.axhline(ref, color="#2e7d32", ls="--", lw=1.3, label=f"{reference_label} ({ref:.3g})")
+            ax.axhline(ref, color="#2e7d32", ls="--", lw=1.3, label=f"{reference_label} {ref_what} ({ref:.3g})")
         smooth_note = f" (moving avg. of ≤{width})" if width > 1 else ""
         ax.set_ylabel(label + smooth_note)
         ax.grid(alpha=0.3)
