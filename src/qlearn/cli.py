@@ -629,7 +629,7 @@ def _drive(args, out: Output, rundir, start, *, env, env_name: str, algo: str, b
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
-    stopped_early = recorder.stop_requested and not bool(getattr(recorder.trainer, "done", False))
+    stopped_early = recorder.stop_requested and not recorder.budget_spent
     if stopped_early:
         log.close()
         step = recorder.checkpoint_step

@@ -270,6 +270,7 @@ class Recorder:
         self._start = time.monotonic()
         self._wall_offset = wall_offset
         self.checkpoint_step: int | None = None
+        self.budget_spent = False
         self._on_first_chunk = on_first_chunk
 
     @property
@@ -285,12 +286,14 @@ class Recorder:
         self.trainer = trainer
         self.chunks += 1
         step = int(getattr(trainer, "step", metrics.get("step", 0)))
-        record = {"type": "chunk", "chunk": self.chunks, **_scalars(metrics), "step": step,
+        # Our chunk count (1-based, continued across --resume) and step win over the trainer's.
+        record = {"type": "chunk", **_scalars(metrics), "chunk": self.chunks, "step": step,
                   "wall_seconds": round(self.wall_seconds, 4)}
         self.log.log(record, step=step)
         if self.progress is not None:
             self.progress(trainer, record)
         done = bool(getattr(trainer, "done", False))
+        self.budget_spent = done  # as of this chunk (a trainer may count a requested stop as done later)
         if not done and (self.stop_requested or time.monotonic() - self._last_checkpoint >= self.checkpoint_every):
             self.checkpoint()
         return not self.stop_requested
