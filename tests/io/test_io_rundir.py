@@ -130,6 +130,9 @@ def test_recorder_logs_checkpoints_at_intervals_and_stops(tmp_path):
     trainer.step = 30
     assert recorder(trainer, {}) is False
     assert trainer.saved == [10, 20, 30] and recorder.checkpoint_step == 30
+    assert not recorder.budget_spent  # stopped early: the CLI reports an interruption, even if the
+    trainer.done = True  # trainer then counts the stop as "done" (the deep trainer does)
+    assert not recorder.budget_spent
     log.close()
     records = read_metrics(rd.metrics_path)
     assert [(r["chunk"], r["step"]) for r in records] == [(1, 10), (2, 20), (3, 30)]
