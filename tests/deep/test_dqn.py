@@ -59,10 +59,12 @@ def test_unknown_hyperparameter_and_zoo_spellings():
         train_deep("CartPole-v1", "dqn", steps=10, learning_rat=0.1)
     with pytest.raises(QLearnError, match="Unknown JAX env"):
         train_deep("CartPol-v1", "dqn", steps=10)
-    trainer = DeepTrainer(
-        "CartPole-v1", "dqn", n_timesteps=100, policy="MlpPolicy", policy_kwargs="dict(net_arch=[32, 32])"
+    tiny = {k: v for k, v in TINY.items() if k != "net_arch"}
+    trainer = DeepTrainer(  # the same program as the runs below (cached): no extra compile
+        "CartPole-v1", "dqn", n_timesteps=400, seeds=2, chunk_steps=200, policy="MlpPolicy",
+        policy_kwargs="dict(net_arch=[16])", **tiny,
     )
-    assert trainer.config.net_arch == (32, 32) and trainer.steps == 100
+    assert trainer.config.net_arch == (16,) and trainer.steps == 400
 
 
 def test_seeds_differ_and_same_seed_is_identical():
@@ -139,7 +141,9 @@ def test_truncation_bootstraps_and_final_obs_is_stored():
     env, params = make_jax_env("CartPole-v1")
     params = params.replace(max_steps_in_episode=5)
     info = EnvInfo((4,), "float32", 2)
-    config = DQNConfig(learning_starts=10**6, buffer_size=64, net_arch=(8,), exploration_initial_eps=0.0, exploration_final_eps=0.0)
+    config = DQNConfig(
+        learning_starts=10**6, buffer_size=64, net_arch=(8,), n_step=1, exploration_initial_eps=0.0, exploration_final_eps=0.0
+    )
     agent = make_dqn(config, info, 100)
     init, run = make_jax_driver(agent, env, params, 1)
     carry = init(jax.random.split(jax.random.PRNGKey(0), 1))

@@ -32,7 +32,7 @@ class Counter(gym.Env):
         return np.array([self.t], np.float32), reward, self.t >= self.end, False, {}
 
 
-HOST = dict(net_arch=(8,), buffer_size=64, learning_starts=10**6, chunk_steps=10, gamma=0.5)
+HOST = dict(net_arch=(8,), buffer_size=64, learning_starts=10**6, chunk_steps=10, gamma=0.5, n_step=1)
 
 
 def _storage(trainer):
@@ -60,7 +60,7 @@ def test_truncation_bootstraps():
 
 
 def test_n_step_window_in_host_loop():
-    tr = DeepTrainer(Counter(end=3), "dqn", steps=10, n_step=2, **HOST)
+    tr = DeepTrainer(Counter(end=3), "dqn", steps=10, **{**HOST, "n_step": 2})
     tr.run_chunk()
     st = _storage(tr)
     # windows start at t=0: (r1 + .5 r2, γ²), (r2 + .5 r3 terminal -> 0), (r3 only, terminal), ...
