@@ -402,7 +402,7 @@ def _train_parser(algo: str | None) -> argparse.ArgumentParser:
                         help=f"episodes per seed (default for tabular algorithms: {DEFAULT_TABULAR_EPISODES})")
     p.add_argument("--seeds", type=int, default=None, metavar="K",
                    help=f"independent runs trained at once (default: {DEFAULT_SEEDS} tabular, 1 deep)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="base random seed (default: 0)")
+    p.add_argument("--seed", type=int, default=None, metavar="S", help="base random seed (default: 0)")
     p.add_argument("--out", default=None, metavar="DIR", help="run directory (default: runs/<env>-<algo>-<time>)")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
     p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="SECONDS",
@@ -466,10 +466,10 @@ def cmd_train(argv: list[str]) -> int:
     enable_compile_cache()
     if args.resume is not None:
         given = [flag_name(n) for n in hp_names if getattr(args, f"hp_{n}") is not None]
-        for flag in ("env", "steps", "episodes", "grid", "start", "walls", "out"):
+        for flag in ("env", "steps", "episodes", "seeds", "seed", "grid", "start", "walls", "env_arg", "out"):
             value = getattr(args, flag)
             if value not in (None, []):
-                given.append(flag if flag == "env" else f"--{flag}")
+                given.append(flag.upper() if flag == "env" else flag_name(flag))
         if "--algo" in argv or any(a.startswith("--algo=") for a in argv):
             given.append("--algo")
         if given:
@@ -484,7 +484,8 @@ def _validate_budget(args: argparse.Namespace, kind: str) -> tuple[int | None, i
     if args.seeds is None:
         args.seeds = DEFAULT_SEEDS if kind == "tabular" else 1
     check_range("--seeds", args.seeds, 1, None, integer=True)
-    check_range("--seed", args.seed, 0, None, integer=True)
+    args.seed = 0 if args.seed is None else args.seed
+    check_range("--seed", args.seed, 0, 2**31 - 1, integer=True)
     check_range("--checkpoint-every", args.checkpoint_every, 0, None)
     if args.steps is not None:
         check_range("--steps", args.steps, 1, None, integer=True)
@@ -611,7 +612,7 @@ def _drive(args, out: Output, rundir, start, *, env, env_name: str, algo: str, b
 
     recorder = Recorder(rundir, log, checkpoint_every=args.checkpoint_every, progress=progress.update,
                         on_first_chunk=record_trainer, chunk_index=chunk_index, wall_offset=wall_offset)
-    previous = _install_sigint(recorder, out)
+    previous = _install_sigint(recorder)
     t0 = time.monotonic()
     try:
         with progress:
@@ -652,7 +653,7 @@ def _drive(args, out: Output, rundir, start, *, env, env_name: str, algo: str, b
     return 0
 
 
-def _install_sigint(recorder, out: Output):
+def _install_sigint(recorder):
     """First Ctrl-C: stop after the current chunk and checkpoint. Second: stop now."""
     import threading
 

@@ -49,6 +49,8 @@ def assert_one_sentence(r, *fragments):
         (("train", "--out", "/proc/qlearn/run"), ("cannot write the run directory '/proc/qlearn/run'",)),
         (("train", "--resume", "nowhere"), ("run directory 'nowhere' does not exist",)),
         (("train", "--resume", "r", "--alpha", "0.5"), ("--resume continues a run with its saved settings; drop --alpha",)),
+        (("train", "--resume", "r", "--seed", "3", "--env-arg", "a=1"), ("drop --seed, --env-arg",)),
+        (("train", "--seed", "-1"), ("--seed must be an integer in [0, 2147483647]",)),
         (("eval", "nowhere"), ("run directory 'nowhere' does not exist",)),
         (("eval",), ("The following arguments are required: DIR",)),
         (("plot", "nowhere"), ("does not exist",)),
