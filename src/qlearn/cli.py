@@ -990,7 +990,6 @@ def cmd_solve(argv: list[str]) -> int:
 
 
 def cmd_plot(argv: list[str]) -> int:
-    import qlearn as ql
     from qlearn.io.rundir import RunDir
 
     p = _simple_parser("qlearn plot", "Redraw a run's plots: learning_curve.png and (grid worlds) q_values.png.")
@@ -1005,8 +1004,8 @@ def cmd_plot(argv: list[str]) -> int:
     algo = getattr(run, "algo", config.get("algo", "agent"))
     solution = None
     mdp = getattr(run, "mdp", None)
-    if mdp is not None and layout_of(env) is not None:
-        solution = ql.solve(mdp, gamma=float(run.config["gamma"]))
+    if mdp is not None:  # the same optimum (and horizon) as qlearn train compared against
+        solution = exact_values(mdp, np.asarray(run.greedy_policy()), float(run.config["gamma"]))["solution"]
     paths = draw_plots(Path(args.dir), run, env=env, env_name=env_name, algo=algo, solution=solution)
     for key, path in paths.items():
         out.print(f"{key.replace('_', ' ')}: {path}")
