@@ -12,7 +12,7 @@
       learning_curve.png  return and episode length per episode, mean and 10–90 % band over seeds
       q_values.png        grid worlds: max_a Q heatmap with greedy arrows (beside the optimum)
 
-Every JSON file is written atomically (temp file + fsync + rename), so a crash at any moment
+config.json and summary.json are written atomically (temp file + fsync + rename), so a crash at any moment
 leaves the previous version readable; checkpoints use :mod:`qlearn.io.checkpoint`, which does
 the same. :class:`Recorder` is the ``callback`` handed to ``qlearn.train``: between jitted chunks
 it logs, feeds the progress display, checkpoints at intervals and stops training when asked
