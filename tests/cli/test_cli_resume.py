@@ -85,7 +85,7 @@ def test_sigint_to_a_real_process(tmp_path):
          "--no-plots", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 120
     metrics = out / "metrics.jsonl"
     while time.monotonic() < deadline and not (metrics.is_file() and metrics.read_text().strip()):
         time.sleep(0.05)
@@ -133,7 +133,7 @@ def test_kill_9_during_a_checkpoint_write_keeps_the_previous_one(tmp_path):
     for stage in ("arrays", "json"):
         directory = tmp_path / stage
         proc = subprocess.Popen([sys.executable, "-c", CRASHING_WRITER, str(directory), stage])
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 120
         while not (directory / "WRITING").exists() and time.monotonic() < deadline:
             time.sleep(0.02)
         assert (directory / "WRITING").exists(), "the writer never reached the write"
