@@ -114,7 +114,7 @@ def plot_learning_curve(
             mean = np.nanmean(smooth, axis=0)
             if seeds > 1:
                 lo, hi = np.nanpercentile(smooth, [10, 90], axis=0)
-        ax.plot(x, mean, color="#1565c0", lw=1.8, label=f"mean over {seeds} seed{'s' * (seeds > 1)}")
+        ax.plot(x, mean, color="#1565c0", lw=1.8, label=f"mean over {seeds} seeds" if seeds > 1 else "smoothed")
         if seeds > 1:
             ax.fill_between(x, lo, hi, color="#1565c0", alpha=0.22, lw=0, label="10–90 % of seeds")
         elif width > 1:
