@@ -137,7 +137,9 @@ def add_config_flags(parser: argparse.ArgumentParser, config_cls: type, algo: st
         if f.name in RESERVED:
             continue
         help_text = f.metadata.get("help", "") if f.metadata else ""
-        help_text = f"{help_text} (default: {_default_text(f)})".replace("%", "%%")
+        if "default" not in help_text.lower():  # some help sentences explain their default themselves
+            help_text = f"{help_text} (default: {_default_text(f)})"
+        help_text = help_text.replace("%", "%%")
         default = f.default if f.default is not dataclasses.MISSING else None
         if isinstance(default, bool):
             group.add_argument(flag_name(f.name), dest=f"hp_{f.name}", default=None,
