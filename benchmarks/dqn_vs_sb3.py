@@ -36,6 +36,9 @@ ZOO = dict(
     target_update_interval=10, train_freq=256, gradient_steps=128, exploration_fraction=0.16,
     exploration_final_eps=0.04, net_arch=(256, 256),
 )
+# qlearn's defaults add Double DQN, 3-step returns and LayerNorm; switch them off for the
+# identical-hyperparameter comparison.
+PLAIN_DQN = dict(double=False, n_step=1, layer_norm=False)
 STEPS = 50_000
 SOLVED = 475.0
 
@@ -74,7 +77,7 @@ def qlearn_run(algo: str, seed: int, steps: int, eval_every: int, stop_when_solv
     }
 
 
-def sb3_run(seed: int, steps: int, eval_every: int) -> dict:
+def sb3_run(seed: int, steps: int, eval_every: int, threads: int = 0) -> dict:
     import gymnasium as gym
     import torch
     from stable_baselines3 import DQN
@@ -99,6 +102,8 @@ def sb3_run(seed: int, steps: int, eval_every: int) -> dict:
                     self.solved_step = self.num_timesteps
             return True
 
+    if threads:
+        torch.set_num_threads(threads)
     t0 = time.perf_counter()
     eval_env = gym.make("CartPole-v1")
     zoo = {k: v for k, v in ZOO.items() if k != "net_arch"}
@@ -131,6 +136,8 @@ def main() -> None:
     ap.add_argument("--eval-every", type=int, default=5000)
     ap.add_argument("--pqn-steps", type=int, default=500_000)
     ap.add_argument("--skip-sb3", action="store_true")
+    ap.add_argument("--torch-threads", type=int, default=1,
+                    help="torch threads for SB3 (1 is its fastest setting for these small nets on a shared 2-core machine; 0 = torch's default)")
     args = ap.parse_args()
     seeds = list(range(args.seeds))
     load_before = os.getloadavg()
@@ -151,9 +158,9 @@ def main() -> None:
     runs: dict[str, list] = {"sb3_zoo": [], "qlearn_zoo": [], "qlearn_default": [], "qlearn_pqn": []}
     for s in seeds:  # interleaved so that machine load hits every contender alike
         if not args.skip_sb3:
-            runs["sb3_zoo"].append(sb3_run(s, STEPS, args.eval_every))
+            runs["sb3_zoo"].append(sb3_run(s, STEPS, args.eval_every, args.torch_threads))
             print("sb3 zoo", s, {k: v for k, v in runs["sb3_zoo"][-1].items() if k != "evals"}, flush=True)
-        runs["qlearn_zoo"].append(qlearn_run("dqn", s, STEPS, args.eval_every, False, **ZOO))
+        runs["qlearn_zoo"].append(qlearn_run("dqn", s, STEPS, args.eval_every, False, **ZOO, **PLAIN_DQN))
         print("qlearn zoo", s, {k: v for k, v in runs["qlearn_zoo"][-1].items() if k != "evals"}, flush=True)
         runs["qlearn_default"].append(qlearn_run("dqn", s, STEPS, args.eval_every, True))
         print("qlearn default", s, {k: v for k, v in runs["qlearn_default"][-1].items() if k != "evals"}, flush=True)
@@ -199,7 +206,8 @@ def write_markdown(out: dict) -> None:
         f"{out['machine']['load_average_before'][0]:.1f} / {out['machine']['load_average_after'][0]:.1f} "
         "(the machine is shared; absolute numbers move with its load, the side-by-side ratios less so). "
         f"Seeds {out['seeds']}, medians. Evaluation (20 greedy episodes every few thousand steps) is "
-        "excluded from every clock.",
+        "excluded from every clock."
+        + (f" SB3 ran with {out['runs']['sb3_zoo'][0]['torch_threads']} torch thread(s)." if out["runs"].get("sb3_zoo") else ""),
         "",
         "| contender | config | train s (50k steps, incl. compile/setup) | env steps/s | time to solve s | solved runs | final greedy return |",
         "|---|---|---|---|---|---|---|",

@@ -295,9 +295,13 @@ class DeepTrainer:
         self.config = make_config(algo, hyperparameters)
         self.env = resolve_env(env)
         self.num_envs = self.config.num_envs
-        self.total_vec_steps = -(-self.steps // self.num_envs)
+        # Equal chunks, so one compiled program serves the whole run: the run is rounded up to
+        # a whole number of chunks (by less than one vector step per chunk).
+        total_vec = -(-self.steps // self.num_envs)
+        num_chunks = -(-total_vec // max(self.chunk_steps // self.num_envs, 1))
+        self.vec_chunk = -(-total_vec // num_chunks)
+        self.total_vec_steps = self.vec_chunk * num_chunks
         self.agent = build_agent(algo, self.config, self.env.info, self.total_vec_steps * self.num_envs)
-        self.vec_chunk = max(self.chunk_steps // self.num_envs, 1)
         self.vec_step = 0
         self.chunk_index = 0
         self.metrics: list[dict] = []

@@ -35,7 +35,7 @@ def _help(text: str) -> dict:
 
 @dataclass(frozen=True)
 class PQNConfig:
-    learning_rate: float = field(default=1e-4, metadata=_help("Adam step size."))
+    learning_rate: float = field(default=3e-4, metadata=_help("RAdam step size."))
     num_envs: int = field(default=32, metadata=_help("Parallel environments per seed."))
     num_steps: int = field(default=64, metadata=_help("Vector steps per rollout between updates."))
     num_epochs: int = field(default=4, metadata=_help("Passes over each rollout."))
@@ -48,7 +48,7 @@ class PQNConfig:
     max_grad_norm: float = field(default=10.0, metadata=_help("Clip gradients to this global norm (0 disables clipping)."))
     net_arch: tuple[int, ...] = field(default=(128, 128), metadata=_help("Hidden layer widths of the Q-network MLP."))
     layer_norm: bool = field(default=True, metadata=_help("LayerNorm after each hidden layer (PQN's stabiliser)."))
-    lr_linear_decay: bool = field(default=False, metadata=_help("Decay the learning rate linearly to 0 over the run."))
+    lr_linear_decay: bool = field(default=True, metadata=_help("Decay the learning rate linearly to 0 over the run."))
     torso: str = field(default="auto", metadata=_help("Network torso: mlp, conv or auto (conv for 3-D observations)."))
 
     def __post_init__(self) -> None:
