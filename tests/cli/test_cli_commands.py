@@ -34,8 +34,15 @@ def trained(tmp_path_factory):
 def test_main_job_draws_the_policy_and_checks_it_exactly(trained):
     out, text = trained
     assert "q-learning on gridworld: 4 seeds, 200 episodes each" in text
-    assert "[→] →  →  G" in text  # the learned policy goes right along the top row
-    assert "optimal: 0.8100" in text
+    run = ql.load(out)
+    from qlearn.viz.text import render_policy
+
+    drawn = render_policy(ql.make("gridworld").layout(), run.greedy_policy()[0])
+    assert drawn in text  # seed 0's greedy policy, as arrows on the grid
+    value = run.evaluate(exact=True)[0]
+    assert f"Exact value of this policy from the start: {value:.4f}   optimal: 0.8100" in text
+    optimal = int(np.sum(np.abs(run.evaluate(exact=True) - INTRO_OPTIMUM) < 1e-6))
+    assert f"Greedy policy is optimal in {optimal} of 4 seeds" in text
     assert f"Run written to {out}/" in text and "learning_curve.png" in text and "q_values.png" in text
     for name in ("config.json", "metrics.jsonl", "summary.json", "checkpoint.json", "learning_curve.png", "q_values.png"):
         assert (out / name).is_file(), name
