@@ -81,3 +81,15 @@ def test_ucb_q_hoeffding_update():
     out = ucb_q.update({"q": q, "n": n}, batch(row=0, action=1, reward=0.5, discount=1.0, next_row=3),
                        horizon=H, c=c, iota=iota, gamma=1.0, value_bound=3.0, next_is_last=True)["q"]
     np.testing.assert_allclose(float(out[0, 1]), (1 - alpha) * 3.0 + alpha * (0.5 + bonus), rtol=1e-6)
+
+
+def test_double_q_target_breaks_ties_at_random():
+    from qlearn.core.td import double_q_target
+
+    q_select = jnp.array([1.0, 1.0, 0.0])
+    q_eval = jnp.array([10.0, 20.0, 30.0])
+    mask = jnp.ones(3, bool)
+    low = double_q_target(0.0, 1.0, q_select, q_eval, mask, jnp.float32(0.2))
+    high = double_q_target(0.0, 1.0, q_select, q_eval, mask, jnp.float32(0.7))
+    assert (float(low), float(high)) == (10.0, 20.0)
+    assert float(double_q_target(0.0, 1.0, q_select, q_eval, mask)) == 10.0

@@ -241,3 +241,12 @@ def test_episode_budget_on_a_continuing_task_is_refused():
         ql.train("sutton-barto-3.5", episodes=10)
     run = ql.train("sutton-barto-3.5", steps=1000)
     assert run.num_episodes[0] == 0 and run.episode_returns.shape == (1, 0)
+
+
+@pytest.mark.parametrize("budget", [dict(steps=2_345), dict(episodes=40)])
+def test_results_do_not_depend_on_the_chunk_size(budget):
+    env = ql.make("frozenlake-4x4")
+    runs = [TabularTrainer(env, seeds=3, seed=5, chunk_size=c, **budget).run() for c in (None, 100, 777)]
+    for other in runs[1:]:
+        np.testing.assert_array_equal(runs[0].q, other.q)
+        np.testing.assert_array_equal(runs[0].episode_returns, other.episode_returns)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from qlearn.core.exploration import NEG_INF
+from qlearn.core.exploration import NEG_INF, greedy_ties, sample_from_probs, uniform_over
 
 
 def max_value(q_t, mask_t):
@@ -20,9 +20,16 @@ def q_learning_target(r_t, discount_t, q_t, mask_t):
     return r_t + discount_t * jnp.where(discount_t > 0, max_value(q_t, mask_t), 0.0)
 
 
-def double_q_target(r_t, discount_t, q_select_t, q_eval_t, mask_t):
-    """van Hasselt (2010): r + γ Q_B(s', argmax_a Q_A(s', a)) (lowest index among ties)."""
-    a_star = jnp.argmax(jnp.where(mask_t, q_select_t, NEG_INF), axis=-1)
+def double_q_target(r_t, discount_t, q_select_t, q_eval_t, mask_t, u_tie=None):
+    """van Hasselt (2010): r + γ Q_B(s', argmax_a Q_A(s', a)).
+
+    Ties in the argmax are broken by the uniform ``u_tie`` (uniformly at random among them);
+    without it, toward the lowest index.
+    """
+    if u_tie is None:
+        a_star = jnp.argmax(jnp.where(mask_t, q_select_t, NEG_INF), axis=-1)
+    else:
+        a_star = sample_from_probs(uniform_over(greedy_ties(q_select_t, mask_t)), u_tie)
     v = jnp.take_along_axis(q_eval_t, a_star[..., None], axis=-1)[..., 0]
     return r_t + discount_t * v
 

@@ -54,6 +54,7 @@ _MODULES = {
 }
 
 DEFAULT_CHUNK = 10_000
+MAX_CHUNK_ELEMENTS = 1 << 24
 FORMAT_VERSION = 1
 
 
@@ -62,6 +63,13 @@ _U21 = 1.0 / (1 << 21)
 
 def _uniform21(bits):
     return bits.astype(jnp.float32) * jnp.float32(_U21)
+
+
+def _box_muller(w0, w1):
+    """A standard normal from two random words."""
+    u1 = (_uniform21(w0 >> 11) + jnp.float32(_U21))  # (0, 1]
+    u2 = _uniform21(w1 >> 11)
+    return jnp.sqrt(-2.0 * jnp.log(u1)) * jnp.cos(jnp.float32(2 * math.pi) * u2)
 
 
 def _uniforms(w0, w1):
@@ -80,7 +88,8 @@ class EngineState(NamedTuple):
     pending: jax.Array  # (K,) Sarsa's already-chosen next action, -1 when none
     ep_return: jax.Array  # (K,) undiscounted return of the current episode so far
     ep_count: jax.Array  # (K,) completed episodes
-    steps: jax.Array  # (K,) env steps taken within the budget
+    steps: jax.Array  # (K,) env steps taken
+    rng: jax.Array  # (K, 4) uint32 xoshiro128** state, carried from chunk to chunk
 
 
 def _seed_devices(num_seeds: int) -> list:
@@ -138,6 +147,15 @@ class _Static:
     record: bool
 
 
+_STATE_FIELDS = ("s", "t", "pending", "ep_return", "ep_count", "steps", "rng")
+
+
+def _next(state_row):
+    """Advance one seed's (4,) xoshiro state by one word."""
+    w, st = rng.next_word(tuple(state_row[j] for j in range(4)))
+    return w, jnp.stack(st)
+
+
 class TabularTrainer:
     """Train a tabular learner chunk by chunk (see the module docstring).
 
@@ -175,8 +193,11 @@ class TabularTrainer:
             raise QLearnError(f"seed must be an integer in [0, 2^31), got {seed!r}.")
         self.seed = int(seed)
         self.record = bool(record_transitions)
-        default_chunk = DEFAULT_CHUNK if not self.steps_budget else min(DEFAULT_CHUNK, self.steps_budget)
-        self.chunk_size = _positive_int("chunk_size", chunk_size) if chunk_size is not None else default_chunk
+        chunk = _positive_int("chunk_size", chunk_size) if chunk_size is not None else DEFAULT_CHUNK
+        if self.steps_budget:
+            chunk = min(chunk, self.steps_budget)
+        # The chunk's output buffers are (seeds, chunk): keep them under ~16M entries each.
+        self.chunk_size = max(1, min(chunk, MAX_CHUNK_ELEMENTS // self.seeds))
         if self.episodes_budget:
             self.max_steps = (
                 _positive_int("max_steps", max_steps) if max_steps is not None else 100_000 * self.episodes_budget
@@ -209,12 +230,11 @@ class TabularTrainer:
         self._consts = self._make_consts()
         self.state = self._init_state()
         self.chunk_index = 0
-        self.step = 0  # env steps per seed so far (chunk-aligned; seeds past an episode budget idle)
         self.wall_seconds = 0.0
         self.metrics: list[dict[str, Any]] = []
         self._episodes: list[list[np.ndarray]] = [[] for _ in range(3)]  # seed, return, length per chunk
         self._transitions: list[dict[str, np.ndarray]] = []
-        self._compiled: dict[int, Any] = {}
+        self._chunk_fn = None
 
     # ------------------------------------------------------------------ setup
     def _make_consts(self) -> dict[str, jax.Array]:
@@ -249,22 +269,25 @@ class TabularTrainer:
         if self.algo == "double-q":
             tables["q2"] = jnp.full(shape, q0, jnp.float32)
             tables["n1"] = jnp.zeros(shape, jnp.int32)
-        # First start states: drawn like every later reset, from a dedicated key per seed.
-        keys = self._seed_keys()
-        u0 = jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, 2**31 - 1), ()))(keys)
-        s0 = jnp.searchsorted(self._consts["init_cdf"], u0, side="right").astype(jnp.int32)
+        # Each seed's random stream: xoshiro128** seeded from fold_in(PRNGKey(seed), k). The first
+        # start state is drawn from it like every later reset.
+        rng_state = jax.vmap(lambda k: jnp.stack(rng.seed_state(k)))(self._seed_keys())
+        w0, rng_state = jax.vmap(lambda r: _next(r))(rng_state)
+        s0 = jnp.searchsorted(self._consts["init_cdf"], _uniform21(w0 >> 11), side="right").astype(jnp.int32)
         s0 = jnp.minimum(s0, st.S - 1)
+
         def z():
             return jnp.zeros(st.K, jnp.int32)
 
-        return EngineState(tables, s0, z(), z() - 1, jnp.zeros(st.K, jnp.float32), z(), z())
+        return EngineState(tables, s0, z(), z() - 1, jnp.zeros(st.K, jnp.float32), z(), z(), rng_state)
 
     def _seed_keys(self) -> jax.Array:
         base = jax.random.PRNGKey(self.seed)
         return jax.vmap(lambda k: jax.random.fold_in(base, k))(jnp.arange(self.seeds))
 
     # ------------------------------------------------------------------ the compiled chunk
-    def _build_chunk(self, length: int):
+    def _build_chunk(self):
+        length = self.chunk_size
         st = self.static
         cfg = self.config
         consts = self._consts
@@ -294,16 +317,16 @@ class TabularTrainer:
                 return ex.softmax_probs(q_row, mask, cfg.temperature.value(time, total))
             return ex.ucb_probs(q_row, mask, gather_rows(tables["n"], row), cfg.c)
 
-        def body(loop, x):
-            carry, rng_state = loop
-            i, noise = x
+        def step(carry: EngineState):
+            """One env step and update of one seed."""
+            rng_state = tuple(carry.rng[j] for j in range(4))
             w0, rng_state = rng.next_word(rng_state)
             w1, rng_state = rng.next_word(rng_state)
             u_act, u_env, u_reset, coin = _uniforms(w0, w1)
             tables = carry.tables
-            time = (i if steps_mode else carry.ep_count).astype(jnp.float32)
-            live = carry.ep_count < st.episodes_budget if st.episodes_budget else jnp.bool_(True)
-            active = live.astype(jnp.float32)
+            time = (carry.steps if steps_mode else carry.ep_count).astype(jnp.float32)
+            live = jnp.bool_(True)  # the loop stops a seed whose budget is spent
+            active = jnp.float32(1.0)
 
             s, t = carry.s, carry.t
             row = row_of(s, t)
@@ -319,7 +342,9 @@ class TabularTrainer:
                 j = 0
             s2, r, term = consts["next"][sa, j], consts["rew"][sa, j], consts["term"][sa, j]
             if st.noisy:
-                r = r + consts["std"][sa] * noise
+                wa, rng_state = rng.next_word(rng_state)
+                wb, rng_state = rng.next_word(rng_state)
+                r = r + consts["std"][sa] * _box_muller(wa, wb)
             t2 = t + 1
             trunc = (~term) & (t2 >= st.limit) if st.limit else jnp.bool_(False)
             done = term | trunc
@@ -327,12 +352,14 @@ class TabularTrainer:
             next_row = row_of(s2, t2)
             next_mask = mask_of(s2)
 
-            next_probs = next_action = None
+            next_probs = next_action = tie = None
             if st.algo in ("expected-sarsa", "sarsa"):
                 next_probs = policy_probs(tables, next_row, next_mask, time)
-            if st.algo == "sarsa":
+            if st.algo in ("sarsa", "double-q"):
                 w2, rng_state = rng.next_word(rng_state)
-                next_action = ex.sample_from_probs(next_probs, _uniform21(w2 >> 11))
+                tie = _uniform21(w2 >> 11)
+            if st.algo == "sarsa":
+                next_action = ex.sample_from_probs(next_probs, tie)
 
             counts = scatter_add(tables["n"], row, a, live.astype(jnp.int32))
             tables = {**tables, "n": counts}
@@ -344,7 +371,7 @@ class TabularTrainer:
                 n1_after = gather_sa(n1, row, a)
                 n2_after = gather_sa(counts, row, a) - n1_after
                 tables = mod.update(tables, batch, alpha_value(cfg, n1_after, time, total),
-                                    alpha_value(cfg, n2_after, time, total))
+                                    alpha_value(cfg, n2_after, time, total), tie)
             elif st.algo == "ucb-q":
                 tables = mod.update(tables, batch, horizon=H, c=float(cfg.c), iota=iota, gamma=float(cfg.gamma),
                                     value_bound=value_bound, next_is_last=t2 >= H)
@@ -364,31 +391,39 @@ class TabularTrainer:
                 jnp.where(done, 0.0, ep_ret),
                 carry.ep_count + done.astype(jnp.int32),
                 carry.steps + 1,
+                jnp.stack(rng_state),
             )
-            if st.episodes_budget:
-                new = EngineState(new.tables, *(jnp.where(live, n, o) for n, o in zip(new[1:], carry[1:])))
-            out = {"done": done & live, "ret": ep_ret, "len": t2}
+            out = {"done": done, "ret": ep_ret, "len": t2}
             if st.record:
                 out.update(obs=s, action=a, reward=r, next_obs=s2, terminated=term, truncated=trunc,
                            episode=carry.ep_count, valid=live)
-            return (new, rng_state), out
+            return new, out
 
-        def chunk(state: EngineState, seed_keys, chunk_index, t0):
-            keys = jax.vmap(lambda k: jax.random.fold_in(k, chunk_index))(seed_keys)
-            rng_states = jax.vmap(rng.seed_state)(keys)
-            if st.noisy:
-                noise = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(k, 1 << 20), (length,)))(keys)
-            else:
-                noise = jnp.zeros((seed_keys.shape[0], length, 0), jnp.float32)
-            idx = t0 + jnp.arange(length, dtype=jnp.int32)
+        budget_steps = st.steps_budget if steps_mode else self.max_steps
 
-            def one_seed(args):
-                state_k, rng_k, noise_k = args
-                (state_k, _), out = jax.lax.scan(body, (state_k, rng_k), (idx, noise_k))
-                return state_k, out
+        def one_seed(state_k: EngineState, n_steps):
+            """Up to ``n_steps`` steps of one seed, stopping early once its budget is spent."""
+            _, template = jax.eval_shape(step, state_k)
+            buffers = {k: jnp.zeros((length,), v.dtype) for k, v in template.items()}
 
-            # Seeds run one after another (lax.map), each as a scalar scan: see base.py.
-            return jax.lax.map(one_seed, (state, rng_states, noise))
+            def running(loop):
+                i, carry, _ = loop
+                go = (i < n_steps) & (carry.steps < budget_steps)
+                if st.episodes_budget:
+                    go = go & (carry.ep_count < st.episodes_budget)
+                return go
+
+            def advance(loop):
+                i, carry, bufs = loop
+                carry, out = step(carry)
+                return i + 1, carry, {k: bufs[k].at[i].set(out[k]) for k in bufs}
+
+            n, state_k, buffers = jax.lax.while_loop(running, advance, (jnp.int32(0), state_k, buffers))
+            return state_k, buffers, n
+
+        def chunk(state: EngineState, n_steps):
+            # Seeds run one after another (lax.map), each as a scalar loop: see the module docstring.
+            return jax.lax.map(lambda s_k: one_seed(s_k, n_steps), state)
 
         devices = _seed_devices(st.K)
         if len(devices) > 1:
@@ -397,53 +432,68 @@ class TabularTrainer:
             seeds_axis, replicated = PartitionSpec("seeds"), PartitionSpec()
             chunk = jax.shard_map(
                 chunk, mesh=Mesh(np.array(devices), ("seeds",)),
-                in_specs=(seeds_axis, seeds_axis, replicated, replicated), out_specs=seeds_axis, check_vma=False,
+                in_specs=(seeds_axis, replicated), out_specs=seeds_axis, check_vma=False,
             )
         return jax.jit(chunk, donate_argnums=(0,))
 
     # ------------------------------------------------------------------ driving
     @property
+    def step(self) -> int:
+        """Env steps taken by the furthest seed (all seeds under a steps budget)."""
+        return int(np.max(np.asarray(self.state.steps)))
+
+    @property
     def done(self) -> bool:
+        steps = np.asarray(self.state.steps)
         if self.steps_budget:
-            return self.step >= self.steps_budget
-        if self.step >= self.max_steps:
-            return True
-        return bool(np.all(np.asarray(self.state.ep_count) >= self.episodes_budget))
+            return bool(np.all(steps >= self.steps_budget))
+        finished = np.asarray(self.state.ep_count) >= self.episodes_budget
+        return bool(np.all(finished | (steps >= self.max_steps)))
 
     @property
     def budget_exhausted(self) -> bool:
         """True when an episode budget stopped at ``max_steps`` before every seed finished."""
-        return bool(self.episodes_budget) and self.step >= self.max_steps and not bool(
+        return bool(self.episodes_budget) and self.done and not bool(
             np.all(np.asarray(self.state.ep_count) >= self.episodes_budget)
         )
 
+    def _place(self) -> None:
+        """Put the state where the compiled chunk wants it (seeds sharded over devices)."""
+        devices = _seed_devices(self.seeds)
+        if len(devices) > 1:
+            from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+            sharding = NamedSharding(Mesh(np.array(devices), ("seeds",)), PartitionSpec("seeds"))
+            self.state = jax.device_put(self.state, sharding)
+
     def run_chunk(self) -> dict[str, Any]:
-        """Advance every seed by one chunk; return that chunk's metrics."""
+        """Advance every seed by up to one chunk of steps; return that chunk's metrics."""
         if self.done:
             raise QLearnError("this run's budget is already spent.")
-        length = self.chunk_size
+        if self._chunk_fn is None:
+            self._chunk_fn = self._build_chunk()
+            self._place()
+        before = np.asarray(self.state.steps)
+        n_steps = self.chunk_size
         if self.steps_budget:
-            length = min(length, self.steps_budget - self.step)
-        else:
-            length = min(length, self.max_steps - self.step)
-        fn = self._compiled.get(length)
-        if fn is None:
-            fn = self._compiled[length] = self._build_chunk(length)
+            n_steps = min(n_steps, self.steps_budget - int(before.min()))
         start = _time.perf_counter()
-        self.state, out = fn(self.state, self._seed_keys(), jnp.int32(self.chunk_index), jnp.int32(self.step))
-        out = jax.device_get(out)
+        self.state, out, counts = self._chunk_fn(self.state, jnp.int32(n_steps))
+        out, counts = jax.device_get((out, counts))
         elapsed = _time.perf_counter() - start
         self.wall_seconds += elapsed
-        done = out["done"]
-        k_idx, t_idx = np.nonzero(done)  # row-major: by seed, then time
+        k_idx, t_idx = np.nonzero(out["done"])  # row-major: by seed, then time
         rets, lens = out["ret"][k_idx, t_idx], out["len"][k_idx, t_idx]
         self._episodes[0].append(k_idx.astype(np.int32))
         self._episodes[1].append(rets.astype(np.float64))
         self._episodes[2].append(lens.astype(np.int64))
         if self.record:
-            self._transitions.append({k: np.asarray(v) for k, v in out.items() if k not in ("done", "ret", "len")})
-        self.step += length
+            self._transitions.append(
+                {k: [np.asarray(v[i, : counts[i]]) for i in range(self.seeds)]
+                 for k, v in out.items() if k not in ("done", "ret", "len")}
+            )
         self.chunk_index += 1
+        taken = int(np.sum(counts))
         metrics = {
             "chunk": self.chunk_index,
             "step": self.step,
@@ -452,7 +502,7 @@ class TabularTrainer:
             "mean_return": float(np.mean(rets)) if len(rets) else None,
             "mean_length": float(np.mean(lens)) if len(lens) else None,
             "seconds": elapsed,
-            "steps_per_second": length * self.seeds / max(elapsed, 1e-9),
+            "steps_per_second": taken / max(elapsed, 1e-9),
         }
         if self.config.exploration == "epsilon-greedy":
             time = self.step if self.steps_budget else metrics["episodes"]
@@ -502,10 +552,19 @@ class TabularTrainer:
         return q.reshape(st.K, st.S, st.A)
 
     def _raw_transitions(self) -> dict[str, np.ndarray]:
+        """Each seed's recorded steps, concatenated over chunks and padded to the longest seed."""
         if not self._transitions:
             return {}
-        keys = self._transitions[0].keys()
-        return {k: np.concatenate([c[k] for c in self._transitions], axis=1) for k in keys}
+        out = {}
+        for key in self._transitions[0]:
+            per_seed = [np.concatenate([c[key][i] for c in self._transitions]) for i in range(self.seeds)]
+            T = max(len(x) for x in per_seed)
+            fill = False if per_seed[0].dtype == bool else (-1 if per_seed[0].dtype.kind in "iu" else np.nan)
+            arr = np.full((self.seeds, T), fill, dtype=per_seed[0].dtype)
+            for i, x in enumerate(per_seed):
+                arr[i, : len(x)] = x
+            out[key] = arr
+        return out
 
     def transitions(self) -> dict[str, np.ndarray] | None:
         """Recorded steps as (seeds, T) arrays; ``valid`` only under an episode budget."""
@@ -567,7 +626,7 @@ class TabularTrainer:
         arrays: dict[str, np.ndarray] = {}
         for name, v in self.state.tables.items():
             arrays[f"tables/{name}"] = np.asarray(v)
-        for name in ("s", "t", "pending", "ep_return", "ep_count", "steps"):
+        for name in _STATE_FIELDS:
             arrays[f"state/{name}"] = np.asarray(getattr(self.state, name))
         for i, name in enumerate(("seed", "return", "length")):
             arrays[f"episodes/{name}"] = (
@@ -633,16 +692,17 @@ class TabularTrainer:
             max_steps=meta["max_steps"] if meta["episodes"] else None, **meta["hyperparameters"],
         )
         tables = {k.split("/", 1)[1]: jnp.asarray(v) for k, v in arrays.items() if k.startswith("tables/")}
-        fields = {name: jnp.asarray(arrays[f"state/{name}"]) for name in ("s", "t", "pending", "ep_return", "ep_count", "steps")}
+        fields = {name: jnp.asarray(arrays[f"state/{name}"]) for name in _STATE_FIELDS}
         trainer.state = EngineState(tables=tables, **fields)
         trainer.chunk_index = int(meta["chunk_index"])
-        trainer.step = int(meta["step"])
         trainer.wall_seconds = float(meta["wall_seconds"])
         trainer.metrics = list(meta["metrics"])
         trainer._episodes = [[arrays["episodes/seed"]], [arrays["episodes/return"]], [arrays["episodes/length"]]]
         if trainer.record:
             saved = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("transitions/")}
-            trainer._transitions = [saved] if saved else []
+            if saved:
+                valid = saved["valid"]
+                trainer._transitions = [{k: [v[i][valid[i]] for i in range(trainer.seeds)] for k, v in saved.items()}]
         return trainer
 
 

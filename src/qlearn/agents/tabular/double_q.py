@@ -2,7 +2,8 @@
 
 Two tables; each step a fair coin picks one to update: with probability ½
 Q₁(s, a) ← Q₁(s, a) + α [r + γ Q₂(s', argmax_a Q₁(s', a)) − Q₁(s, a)], else the mirror image.
-The agent acts on Q₁ + Q₂; ``run.q`` reports (Q₁ + Q₂)/2. Each table keeps its own update count,
+The agent acts on Q₁ + Q₂; ``run.q`` reports (Q₁ + Q₂)/2. Ties in the target's argmax are
+broken at random. Each table keeps its own update count,
 so a per-visit step size α = 1/n^ω counts that table's updates, as in the paper.
 """
 
@@ -25,15 +26,16 @@ def acting_values(tables, rows):
     return gather_rows(tables["q"], rows) + gather_rows(tables["q2"], rows)
 
 
-def update(tables, b: Batch, alpha_a, alpha_b):
-    """``alpha_a`` is the step size if Q₁ is updated, ``alpha_b`` if Q₂ is."""
+def update(tables, b: Batch, alpha_a, alpha_b, u_tie=None):
+    """``alpha_a`` is the step size if Q₁ is updated, ``alpha_b`` if Q₂ is; ``u_tie`` breaks
+    ties in the target's argmax at random (as the book's protocol asks)."""
     q1, q2 = tables["q"], tables["q2"]
     first = b.coin < 0.5
     n1 = gather_rows(q1, b.next_row)
     n2 = gather_rows(q2, b.next_row)
     select = jnp.where(first, n1, n2)
     evaluate = jnp.where(first, n2, n1)
-    target = double_q_target(b.reward, b.discount, select, evaluate, b.next_mask)
+    target = double_q_target(b.reward, b.discount, select, evaluate, b.next_mask, u_tie)
     current = jnp.where(first, gather_sa(q1, b.row, b.action), gather_sa(q2, b.row, b.action))
     step = b.active * (target - current)
     w1 = jnp.where(first, alpha_a, 0.0)
