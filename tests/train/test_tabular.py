@@ -250,3 +250,10 @@ def test_results_do_not_depend_on_the_chunk_size(budget):
     for other in runs[1:]:
         np.testing.assert_array_equal(runs[0].q, other.q)
         np.testing.assert_array_equal(runs[0].episode_returns, other.episode_returns)
+
+
+def test_huge_budgets_are_clamped_or_refused():
+    t = TabularTrainer(chain(), episodes=100_000)
+    assert t.max_steps == 2**31 - 1
+    with pytest.raises(QLearnError, match="at most"):
+        TabularTrainer(chain(), steps=2**31)

@@ -55,6 +55,7 @@ _MODULES = {
 
 DEFAULT_CHUNK = 10_000
 MAX_CHUNK_ELEMENTS = 1 << 24
+MAX_STEPS = 2**31 - 1  # per-seed step counters are int32
 FORMAT_VERSION = 1
 
 
@@ -198,9 +199,12 @@ class TabularTrainer:
             chunk = min(chunk, self.steps_budget)
         # The chunk's output buffers are (seeds, chunk): keep them under ~16M entries each.
         self.chunk_size = max(1, min(chunk, MAX_CHUNK_ELEMENTS // self.seeds))
+        if self.steps_budget > MAX_STEPS:
+            raise QLearnError(f"steps must be at most {MAX_STEPS} per seed, got {self.steps_budget}.")
         if self.episodes_budget:
-            self.max_steps = (
-                _positive_int("max_steps", max_steps) if max_steps is not None else 100_000 * self.episodes_budget
+            self.max_steps = min(
+                _positive_int("max_steps", max_steps) if max_steps is not None else 100_000 * self.episodes_budget,
+                MAX_STEPS,
             )
         else:
             self.max_steps = self.steps_budget

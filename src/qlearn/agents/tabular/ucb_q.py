@@ -44,7 +44,7 @@ def resolve_horizon(config: UCBQConfig, time_limit: int | None) -> int:
     if config.horizon is not None:
         return int(config.horizon)
     if time_limit is None:
-        raise QLearnError("ucb-q needs a horizon: pass horizon=H (the env has no time limit to use).")
+        raise QLearnError("ucb-q needs a horizon H (horizon=H, or --horizon H on the command line): the env has no time limit to use.")
     return int(time_limit)
 
 
