@@ -92,3 +92,15 @@ def test_prioritized_wraps_around_and_replaces_priority():
     np.testing.assert_array_equal(state.storage["x"], [3.0, 4.0, 2.0])
     assert int(state.size) == 3
     np.testing.assert_allclose(per.total_priority(state), 3.0)
+
+
+def test_invalid_add_is_a_no_op():
+    state = uniform.init(_item(0.0), 3)
+    state = uniform.add(state, {"x": jnp.array([1.0]), "a": jnp.array([1])})
+    same = jax.jit(uniform.add)(state, {"x": jnp.array([9.0]), "a": jnp.array([9])}, False)
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(same)):
+        np.testing.assert_array_equal(a, b)
+    pstate = _filled_per(capacity=4, n=4)
+    psame = per.add(pstate, {"x": jnp.array([9.0]), "a": jnp.array([9])}, 1.0, False)
+    for a, b in zip(jax.tree.leaves(pstate), jax.tree.leaves(psame)):
+        np.testing.assert_array_equal(a, b)

@@ -59,12 +59,13 @@ def _set_leaves(tree: jax.Array, idx: jax.Array, values: jax.Array) -> jax.Array
     return tree
 
 
-def add(state: PrioritizedState, items: Any, alpha: float) -> PrioritizedState:
-    """Insert a batch of items with the maximal priority seen so far."""
+def add(state: PrioritizedState, items: Any, alpha: float, valid: Any = True) -> PrioritizedState:
+    """Insert a batch of items with the maximal priority seen so far (``valid`` as uniform.add)."""
     batch = jax.tree.leaves(items)[0].shape[0]
     idx = uniform.write_indices(_as_uniform(state), batch)
-    base = uniform.add(_as_uniform(state), items)
-    values = jnp.full((batch,), state.max_priority**alpha, jnp.float32)
+    base = uniform.add(_as_uniform(state), items, valid)
+    num_leaves = state.tree.shape[0] // 2
+    values = jnp.where(valid, state.max_priority**alpha, state.tree[idx + num_leaves]).astype(jnp.float32)
     tree = _set_leaves(state.tree, idx, values)
     return PrioritizedState(base.storage, base.position, base.size, tree, state.max_priority)
 

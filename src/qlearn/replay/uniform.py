@@ -37,16 +37,24 @@ def write_indices(state: UniformState, batch: int) -> jax.Array:
     return (state.position + jnp.arange(batch, dtype=jnp.int32)) % capacity_of(state)
 
 
-def add(state: UniformState, items: Any) -> UniformState:
-    """Insert a batch of items (leading axis = batch); batch must not exceed the capacity."""
+def add(state: UniformState, items: Any, valid: Any = True) -> UniformState:
+    """Insert a batch of items (leading axis = batch); batch must not exceed the capacity.
+
+    ``valid`` = False makes this a no-op without a ``lax.cond`` (which would copy the whole
+    storage): the slots are rewritten with their old contents and the position stays.
+    """
     batch = jax.tree.leaves(items)[0].shape[0]
     capacity = capacity_of(state)
     idx = write_indices(state, batch)
-    storage = jax.tree.map(lambda s, x: s.at[idx].set(x.astype(s.dtype)), state.storage, items)
+    valid = jnp.asarray(valid, bool)
+    storage = jax.tree.map(
+        lambda s, x: s.at[idx].set(jnp.where(valid, x.astype(s.dtype), s[idx])), state.storage, items
+    )
+    n = batch * valid.astype(jnp.int32)
     return UniformState(
         storage,
-        ((state.position + batch) % capacity).astype(jnp.int32),
-        jnp.minimum(state.size + batch, capacity).astype(jnp.int32),
+        ((state.position + n) % capacity).astype(jnp.int32),
+        jnp.minimum(state.size + n, capacity).astype(jnp.int32),
     )
 
 

@@ -236,8 +236,10 @@ def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
         return state, jnp.mean(loss), jnp.mean(q_mean)
 
     def store(state: DQNState, tr: Transition, step):
-        def add(buf, item):
-            return per.add(buf, item, config.prioritized_alpha) if config.prioritized else uniform.add(buf, item)
+        def add(buf, item, valid=True):
+            if config.prioritized:
+                return per.add(buf, item, config.prioritized_alpha, valid)
+            return uniform.add(buf, item, valid)
 
         if n == 1:
             discount = config.gamma * (1.0 - tr.terminated.astype(jnp.float32))
@@ -248,8 +250,8 @@ def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
             window.reward, window.terminated, window.truncated, window.next_obs, config.gamma
         )
         item = ReplayItem(window.obs[0], window.action[0], g, disc, boot)
-        buf = jax.lax.cond(step >= n - 1, add, lambda b, _: b, state.buffer, item)
-        return state._replace(buffer=buf, window=window)
+        # the window is full from vector step n-1 on; before that nothing is stored
+        return state._replace(buffer=add(state.buffer, item, step >= n - 1), window=window)
 
     def observe(state: DQNState, tr: Transition, key, step):
         state = store(state, tr, step)
