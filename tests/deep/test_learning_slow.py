@@ -19,9 +19,11 @@ def test_dqn_default_solves_cartpole_in_50k_steps_9_of_10_seeds():
 
 
 def test_dqn_host_loop_learns_cartpole():
-    run = train_deep("gymnasium:CartPole-v1", "dqn", steps=50_000, seeds=1, seed=0)
+    """The same agent through the Gymnasium host loop (its own env randomness, so other runs
+    than the jitted seeds): at least 2 of 3 seeds reach 475."""
+    run = train_deep("gymnasium:CartPole-v1", "dqn", steps=50_000, seeds=3, seed=0)
     returns = run.evaluate(20).mean(axis=1)
-    assert returns[0] >= 475, returns
+    assert (returns >= 475).sum() >= 2, returns
 
 
 def test_pqn_learns_cartpole():

@@ -48,10 +48,10 @@ def _help(text: str) -> dict:
 
 @dataclass(frozen=True)
 class DQNConfig:
-    learning_rate: float = field(default=1e-3, metadata=_help("Adam step size."))
+    learning_rate: float = field(default=2.3e-3, metadata=_help("Adam step size."))
     buffer_size: int = field(default=100_000, metadata=_help("Replay buffer capacity in transitions."))
     learning_starts: int = field(default=1_000, metadata=_help("Env steps collected before learning begins."))
-    batch_size: int = field(default=128, metadata=_help("Transitions per gradient step."))
+    batch_size: int = field(default=64, metadata=_help("Transitions per gradient step."))
     tau: float = field(default=1.0, metadata=_help("Target update rate: 1 copies the online net (hard update), <1 is Polyak averaging."))
     gamma: float = field(default=0.99, metadata=_help("Discount factor."))
     train_freq: int = field(default=256, metadata=_help("Train every this many vector steps."))
