@@ -216,24 +216,49 @@ def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
 
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
-    def gradient_step(state: DQNState, key, step):
+    class Learner(NamedTuple):
+        """What a training round changes. The replay storage is only read, so it stays out of
+        the ``lax.cond``/``scan`` carries (a carried buffer would be copied every env step)."""
+
+        params: Any
+        opt_state: Any
+        tree: Any  # the PER sum tree (None for uniform replay)
+        max_priority: Any
+
+    def gradient_step(buffer, target_params, learner: Learner, key, step):
         if config.prioritized:
-            batch, idx, weights = per.sample(state.buffer, key, config.batch_size, beta(step * num_envs))
+            buf = buffer._replace(tree=learner.tree, max_priority=learner.max_priority)
+            batch, idx, weights = per.sample(buf, key, config.batch_size, beta(step * num_envs))
         else:
-            batch, idx = uniform.sample(state.buffer, key, config.batch_size)
+            batch, idx = uniform.sample(buffer, key, config.batch_size)
             weights = jnp.ones((config.batch_size,))
-        (loss, (td, q_mean)), grads = grad_fn(state.params, state.target_params, batch, weights)
-        updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
-        params = optax.apply_updates(state.params, updates)
-        buf = state.buffer
+        (loss, (td, q_mean)), grads = grad_fn(learner.params, target_params, batch, weights)
+        updates, opt_state = optimizer.update(grads, learner.opt_state, learner.params)
+        learner = learner._replace(params=optax.apply_updates(learner.params, updates), opt_state=opt_state)
         if config.prioritized:
             buf = per.update_priorities(buf, idx, td, config.prioritized_alpha, config.prioritized_eps)
-        return state._replace(params=params, opt_state=opt_state, buffer=buf), (loss, q_mean)
+            learner = learner._replace(tree=buf.tree, max_priority=buf.max_priority)
+        return learner, (loss, q_mean)
 
-    def train(state, key, step):
-        keys = jax.random.split(key, config.gradient_steps)
-        state, (loss, q_mean) = jax.lax.scan(lambda s, k: gradient_step(s, k, step), state, keys)
-        return state, jnp.mean(loss), jnp.mean(q_mean)
+    def train(state: DQNState, key, step):
+        learner = Learner(state.params, state.opt_state, None, None)
+        if config.prioritized:
+            learner = learner._replace(tree=state.buffer.tree, max_priority=state.buffer.max_priority)
+
+        def round_(learner):
+            keys = jax.random.split(key, config.gradient_steps)
+            learner, (loss, q_mean) = jax.lax.scan(
+                lambda lr, k: gradient_step(state.buffer, state.target_params, lr, k, step), learner, keys
+            )
+            return learner, jnp.mean(loss), jnp.mean(q_mean)
+
+        return learner, round_
+
+    def apply_learner(state: DQNState, learner) -> DQNState:
+        state = state._replace(params=learner.params, opt_state=learner.opt_state)
+        if config.prioritized:
+            state = state._replace(buffer=state.buffer._replace(tree=learner.tree, max_priority=learner.max_priority))
+        return state
 
     def store(state: DQNState, tr: Transition, step):
         def add(buf, item, valid=True):
@@ -271,12 +296,11 @@ def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
         )
         if config.gradient_steps == 0:
             train_now = jnp.zeros((), bool)
-        state, loss, q_mean = jax.lax.cond(
-            train_now,
-            lambda s: train(s, key, step),
-            lambda s: (s, jnp.zeros(()), jnp.zeros(())),
-            state,
+        learner, round_ = train(state, key, step)
+        learner, loss, q_mean = jax.lax.cond(
+            train_now, round_, lambda lr: (lr, jnp.zeros(()), jnp.zeros(())), learner
         )
+        state = apply_learner(state, learner)
         return state, {"loss": loss, "q_mean": q_mean, "trained": train_now.astype(jnp.float32)}
 
     return DeepAgent(init, act, observe, q_values, lambda s: s.params, epsilon)
