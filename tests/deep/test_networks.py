@@ -15,12 +15,17 @@ def _apply(net, obs):
 
 def test_heads_and_torsos_shapes():
     obs = jnp.ones((5, 4))
-    assert _apply(QNetwork(3, (8,)), obs).shape == (5, 3)
-    assert _apply(QNetwork(3, (8,), dueling=True, layer_norm=True), obs).shape == (5, 3)
-    assert _apply(QNetwork(3, (8,), num_atoms=7), obs).shape == (5, 3, 7)
-    assert _apply(QNetwork(3, (8,), num_atoms=7, dueling=True), obs).shape == (5, 3, 7)
-    img = jnp.ones((2, 10, 10, 4))
-    assert _apply(QNetwork(5, (16,), conv=True, obs_ndim=3), img).shape == (2, 5)
+    shapes = jax.eval_shape(  # shapes only: nothing to compile
+        lambda o: (
+            _apply(QNetwork(3, (8,)), o),
+            _apply(QNetwork(3, (8,), dueling=True, layer_norm=True), o),
+            _apply(QNetwork(3, (8,), num_atoms=7), o),
+            _apply(QNetwork(3, (8,), num_atoms=7, dueling=True), o),
+            _apply(QNetwork(5, (16,), conv=True, obs_ndim=3), jnp.ones((2, 10, 10, 4))),
+        ),
+        obs,
+    )
+    assert [s.shape for s in shapes] == [(5, 3), (5, 3), (5, 3, 7), (5, 3, 7), (2, 5)]
 
 
 def test_dueling_head_advantages_average_to_value():

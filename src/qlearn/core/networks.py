@@ -12,9 +12,26 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import flax.linen as nn
+import jax
 import jax.numpy as jnp
 
 from qlearn.core.losses import dueling_aggregate
+
+
+class TorchDense(nn.Module):
+    """A Dense layer initialised as PyTorch's ``nn.Linear`` (and so as SB3's networks):
+    weights and biases U(-1/sqrt(fan_in), 1/sqrt(fan_in))."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, x):
+        fan_in = x.shape[-1]
+        bound = 1.0 / jnp.sqrt(fan_in)
+        uniform = lambda key, shape, dtype=jnp.float32: jax.random.uniform(key, shape, dtype, -bound, bound)  # noqa: E731
+        kernel = self.param("kernel", uniform, (fan_in, self.features))
+        bias = self.param("bias", uniform, (self.features,))
+        return x @ kernel + bias
 
 
 class QNetwork(nn.Module):
@@ -25,26 +42,28 @@ class QNetwork(nn.Module):
     layer_norm: bool = False
     conv: bool = False  # a 3x3x16 conv torso for (H, W, C) observations
     obs_ndim: int = 1  # trailing observation dims; leading dims are batch dims
+    torch_init: bool = False  # initialise Dense layers as PyTorch / SB3 do
 
     @nn.compact
     def __call__(self, obs: jnp.ndarray) -> jnp.ndarray:
+        dense = TorchDense if self.torch_init else nn.Dense
         x = obs.astype(jnp.float32)
         batch = x.shape[: x.ndim - self.obs_ndim]
         if self.conv:
             x = nn.relu(nn.Conv(16, (3, 3), padding="VALID")(x))  # (..., H-2, W-2, 16)
         x = x.reshape(batch + (-1,))
         for width in self.net_arch:
-            x = nn.Dense(width)(x)
+            x = dense(width)(x)
             if self.layer_norm:
                 x = nn.LayerNorm()(x)
             x = nn.relu(x)
         out = self.num_actions * self.num_atoms
         if self.dueling:
-            adv = nn.Dense(out)(x).reshape(x.shape[:-1] + (self.num_actions, self.num_atoms))
-            val = nn.Dense(self.num_atoms)(x).reshape(x.shape[:-1] + (1, self.num_atoms))
+            adv = dense(out)(x).reshape(x.shape[:-1] + (self.num_actions, self.num_atoms))
+            val = dense(self.num_atoms)(x).reshape(x.shape[:-1] + (1, self.num_atoms))
             # aggregate over the action axis (moved to front for dueling_aggregate)
             q = dueling_aggregate(jnp.moveaxis(val, -2, 0), jnp.moveaxis(adv, -2, 0))
             q = jnp.moveaxis(q, 0, -2)
         else:
-            q = nn.Dense(out)(x).reshape(x.shape[:-1] + (self.num_actions, self.num_atoms))
+            q = dense(out)(x).reshape(x.shape[:-1] + (self.num_actions, self.num_atoms))
         return q[..., 0] if self.num_atoms == 1 else q

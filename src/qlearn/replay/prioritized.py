@@ -107,7 +107,8 @@ def sample(
 def update_priorities(
     state: PrioritizedState, indices: jax.Array, td_errors: jax.Array, alpha: float, eps: float = 1e-6
 ) -> PrioritizedState:
-    """Set p_i = |δ_i| + ε for the sampled items (later duplicates win) and track the max."""
+    """Set p_i = |δ_i| + ε for the sampled items (for a duplicate index one of its values wins)
+    and track the max."""
     p = jnp.abs(td_errors).astype(jnp.float32) + eps
     tree = _set_leaves(state.tree, indices, p**alpha)
     return state._replace(tree=tree, max_priority=jnp.maximum(state.max_priority, jnp.max(p)))

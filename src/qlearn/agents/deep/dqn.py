@@ -63,6 +63,7 @@ class DQNConfig:
     max_grad_norm: float = field(default=10.0, metadata=_help("Clip gradients to this global norm (0 disables clipping)."))
     net_arch: tuple[int, ...] = field(default=(128, 128), metadata=_help("Hidden layer widths of the Q-network MLP."))
     layer_norm: bool = field(default=True, metadata=_help("LayerNorm after each hidden layer (as PQN)."))
+    torch_init: bool = field(default=False, metadata=_help("Initialise layers as PyTorch/SB3 do (uniform ±1/sqrt(fan_in)) instead of Flax's LeCun normal."))
     torso: str = field(default="auto", metadata=_help("Network torso: mlp, conv (3x3x16 for image observations) or auto (conv for 3-D observations)."))
     num_envs: int = field(default=1, metadata=_help("Parallel environments per seed."))
     loss: str = field(default="huber", metadata=_help("TD loss: huber or mse (ignored by distributional, which uses cross-entropy)."))
@@ -96,7 +97,7 @@ class DQNConfig:
         check_choice("torso", self.torso, ("auto", "mlp", "conv"))
         check_range("num_envs", self.num_envs, 1, integer=True)
         check_choice("loss", self.loss, ("huber", "mse"))
-        for name in ("double", "dueling", "prioritized", "distributional", "layer_norm"):
+        for name in ("double", "dueling", "prioritized", "distributional", "layer_norm", "torch_init"):
             check_bool(name, getattr(self, name))
         check_range("n_step", self.n_step, 1, integer=True)
         check_range("prioritized_alpha", self.prioritized_alpha, 0)
@@ -138,6 +139,7 @@ def make_network(config: DQNConfig, env: EnvInfo) -> QNetwork:
         num_atoms=config.num_atoms if config.distributional else 1,
         layer_norm=config.layer_norm,
         conv=conv,
+        torch_init=config.torch_init,
         obs_ndim=len(env.obs_shape),
     )
 
@@ -156,7 +158,7 @@ def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
     )
     beta = linear_schedule(config.prioritized_beta0, 1.0, total_steps)
     target_every = max(config.target_update_interval // num_envs, 1)  # in vector steps, as SB3
-    buffer = per if config.prioritized else uniform
+    replay = per if config.prioritized else uniform
     n = config.n_step
 
     def q_values(params, obs):
@@ -177,7 +179,7 @@ def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
                 jnp.zeros((n, num_envs), bool),
                 jnp.zeros((n, num_envs) + env.obs_shape, env.obs_dtype),
             )
-        return DQNState(params, params, optimizer.init(params), buffer.init(item, config.buffer_size), window)
+        return DQNState(params, params, optimizer.init(params), replay.init(item, config.buffer_size), window)
 
     def act(state, obs, key, step):
         return epsilon_greedy(q_values(state.params, obs), key, epsilon(step * num_envs))
