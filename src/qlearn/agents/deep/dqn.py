@@ -63,6 +63,7 @@ class DQNConfig:
     max_grad_norm: float = field(default=10.0, metadata=_help("Clip gradients to this global norm (0 disables clipping)."))
     net_arch: tuple[int, ...] = field(default=(128, 128), metadata=_help("Hidden layer widths of the Q-network MLP."))
     layer_norm: bool = field(default=True, metadata=_help("LayerNorm after each hidden layer (as PQN)."))
+    random_warmup: bool = field(default=False, metadata=_help("Act uniformly at random until learning_starts (as SB3), instead of ε-greedily."))
     torch_init: bool = field(default=False, metadata=_help("Initialise layers as PyTorch/SB3 do (uniform ±1/sqrt(fan_in)) instead of Flax's LeCun normal."))
     torso: str = field(default="auto", metadata=_help("Network torso: mlp, conv (3x3x16 for image observations) or auto (conv for 3-D observations)."))
     num_envs: int = field(default=1, metadata=_help("Parallel environments per seed."))
@@ -97,7 +98,7 @@ class DQNConfig:
         check_choice("torso", self.torso, ("auto", "mlp", "conv"))
         check_range("num_envs", self.num_envs, 1, integer=True)
         check_choice("loss", self.loss, ("huber", "mse"))
-        for name in ("double", "dueling", "prioritized", "distributional", "layer_norm", "torch_init"):
+        for name in ("double", "dueling", "prioritized", "distributional", "layer_norm", "torch_init", "random_warmup"):
             check_bool(name, getattr(self, name))
         check_range("n_step", self.n_step, 1, integer=True)
         check_range("prioritized_alpha", self.prioritized_alpha, 0)
@@ -182,7 +183,10 @@ def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
         return DQNState(params, params, optimizer.init(params), replay.init(item, config.buffer_size), window)
 
     def act(state, obs, key, step):
-        return epsilon_greedy(q_values(state.params, obs), key, epsilon(step * num_envs))
+        eps = epsilon(step * num_envs)
+        if config.random_warmup:  # SB3: uniform random actions until learning starts
+            eps = jnp.where(step * num_envs < config.learning_starts, 1.0, eps)
+        return epsilon_greedy(q_values(state.params, obs), key, eps)
 
     def loss_fn(params, target_params, batch: ReplayItem, weights):
         if config.distributional:
