@@ -34,6 +34,19 @@ from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint,
 
 DEFAULT_CHUNK_STEPS = 10_000
 
+# XLA options for every program the deep drivers compile (e.g. the fast tests set
+# {"xla_backend_optimization_level": 0}: tiny runs are dominated by compile time).
+COMPILER_OPTIONS: dict = {}
+
+
+def _options_key() -> tuple:
+    return tuple(sorted((k, str(v)) for k, v in COMPILER_OPTIONS.items()))
+
+
+def jit(fun, **kwargs):
+    """``jax.jit`` with :data:`COMPILER_OPTIONS`."""
+    return jax.jit(fun, compiler_options=dict(COMPILER_OPTIONS) or None, **kwargs)
+
 
 # ----------------------------------------------------------------------------------------------
 # configuration
@@ -150,8 +163,8 @@ def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int):
         carry, outs = jax.lax.scan(body, carry, (keys, steps))
         return carry, _chunk_summary(outs, agent, start_step + length, num_envs, agent.params(carry.agent))
 
-    init = jax.jit(jax.vmap(init_one))
-    run = jax.jit(jax.vmap(chunk_one, in_axes=(0, 0, None, None, None)), static_argnums=(4,))
+    init = jit(jax.vmap(init_one))
+    run = jit(jax.vmap(chunk_one, in_axes=(0, 0, None, None, None)), static_argnums=(4,))
     return init, run
 
 
@@ -177,7 +190,7 @@ def make_greedy_evaluator(agent: DeepAgent, env: Any, env_params: Any, max_steps
     def per_seed(params, key, episodes):
         return jax.vmap(episode, (None, 0))(params, jax.random.split(key, episodes))
 
-    return jax.jit(jax.vmap(per_seed, (0, 0, None)), static_argnums=(2,))
+    return jit(jax.vmap(per_seed, (0, 0, None)), static_argnums=(2,))
 
 
 @partial(jax.jit, static_argnums=1)
@@ -197,7 +210,7 @@ _DRIVER_CACHE_SIZE = 8
 def _cached_jax_driver(algo: str, config: Any, handle: Any, total_env_steps: int):
     """Reuse the compiled programs of an identical earlier run (same algo, config, env, length):
     repeated runs, restores and sweeps over seeds then skip compilation."""
-    key = (algo, config, handle.spec, total_env_steps) if handle.spec is not None else None
+    key = (algo, config, handle.spec, total_env_steps, _options_key()) if handle.spec is not None else None
     if key is not None and key in _DRIVER_CACHE:
         return _DRIVER_CACHE[key]
     agent = build_agent(algo, config, handle.info, total_env_steps)
@@ -540,11 +553,11 @@ class DeepRun:
             raise QLearnError(
                 f"obs must have shape {shape} or (batch, {', '.join(map(str, shape))}), got {obs.shape}."
             )
-        key = (self.algo, make_config(self.algo, self.config), self.env_info)
+        key = (self.algo, make_config(self.algo, self.config), self.env_info, _options_key())
         if key not in _Q_CACHE:
             if len(_Q_CACHE) >= _DRIVER_CACHE_SIZE:
                 _Q_CACHE.pop(next(iter(_Q_CACHE)))
-            _Q_CACHE[key] = jax.jit(self._agent().q_values)
+            _Q_CACHE[key] = jit(self._agent().q_values)
         q = np.asarray(_Q_CACHE[key](self._seed_params(seed_index), obs))
         return q[0] if single else q
 
@@ -614,7 +627,7 @@ def evaluate_deep(run: DeepRun, episodes: int = 20, seed: int | None = None) -> 
             raise QLearnError("this run was trained on a gymnasium.Env object; load it with env= to evaluate it.")
         handle = run._env_handle = resolve_env(run.env)
     if handle.kind == "jax":
-        key = (run.algo, make_config(run.algo, run.config), handle.spec)
+        key = (run.algo, make_config(run.algo, run.config), handle.spec, _options_key())
         if key not in _EVAL_CACHE:
             max_steps = int(getattr(handle.jax_params, "max_steps_in_episode", 1000))
             if len(_EVAL_CACHE) >= _DRIVER_CACHE_SIZE:

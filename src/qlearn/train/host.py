@@ -99,12 +99,14 @@ class HostDriver:
             }
             return state, action, acc
 
-        self._init = jax.jit(jax.vmap(agent.init))
-        self._act = jax.jit(jax.vmap(act_one, in_axes=(0, 0, 0, None, None, None)))
-        self._observe_act = jax.jit(
+        from qlearn.train.deep import jit
+
+        self._init = jit(jax.vmap(agent.init))
+        self._act = jit(jax.vmap(act_one, in_axes=(0, 0, 0, None, None, None)))
+        self._observe_act = jit(
             jax.vmap(observe_act_one, in_axes=(0, 0, 0, 0, 0, None, None, None)), donate_argnums=(0,)
         )
-        self._finite = jax.jit(
+        self._finite = jit(
             jax.vmap(lambda p: jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)])))
         )
 
