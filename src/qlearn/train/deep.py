@@ -128,7 +128,7 @@ def _chunk_summary(outs: dict, agent: DeepAgent, step_end: jax.Array, num_envs: 
     }
 
 
-def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int):
+def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int, single_seed: bool = False):
     """``init(seed_keys) -> carry`` and ``run(carry, run_keys, chunk_index, start_step, length)``,
     both over a leading seed axis."""
 
@@ -163,6 +163,17 @@ def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int):
         carry, outs = jax.lax.scan(body, carry, (keys, steps))
         return carry, _chunk_summary(outs, agent, start_step + length, num_envs, agent.params(carry.agent))
 
+    if single_seed:  # no seed axis inside the program (plain matmuls instead of batched ones)
+        add = lambda tree: jax.tree.map(lambda x: x[None], tree)  # noqa: E731
+
+        def init(keys):
+            return add(init_one(keys[0]))
+
+        def run(carry, run_keys, chunk_index, start_step, length):
+            carry, summary = chunk_one(jax.tree.map(lambda x: x[0], carry), run_keys[0], chunk_index, start_step, length)
+            return add(carry), add(summary)
+
+        return jit(init), jit(run, static_argnums=(4,))
     init = jit(jax.vmap(init_one))
     run = jit(jax.vmap(chunk_one, in_axes=(0, 0, None, None, None)), static_argnums=(4,))
     return init, run
@@ -207,14 +218,14 @@ _EVAL_CACHE: dict = {}
 _DRIVER_CACHE_SIZE = 8
 
 
-def _cached_jax_driver(algo: str, config: Any, handle: Any, total_env_steps: int):
+def _cached_jax_driver(algo: str, config: Any, handle: Any, total_env_steps: int, single_seed: bool = False):
     """Reuse the compiled programs of an identical earlier run (same algo, config, env, length):
     repeated runs, restores and sweeps over seeds then skip compilation."""
-    key = (algo, config, handle.spec, total_env_steps, _options_key()) if handle.spec is not None else None
+    key = (algo, config, handle.spec, total_env_steps, single_seed, _options_key()) if handle.spec is not None else None
     if key is not None and key in _DRIVER_CACHE:
         return _DRIVER_CACHE[key]
     agent = build_agent(algo, config, handle.info, total_env_steps)
-    entry = (agent, *make_jax_driver(agent, handle.jax_env, handle.jax_params, config.num_envs))
+    entry = (agent, *make_jax_driver(agent, handle.jax_env, handle.jax_params, config.num_envs, single_seed))
     if key is not None:
         if len(_DRIVER_CACHE) >= _DRIVER_CACHE_SIZE:
             _DRIVER_CACHE.pop(next(iter(_DRIVER_CACHE)))
@@ -324,8 +335,10 @@ class DeepTrainer:
         self.stopped = False
         init_keys, self.run_keys = _derive_keys(self.seed, self.seeds)
         if self.env.kind == "jax":
+            # one seed compiles without the seed axis (≈ 20 % faster here); its numbers differ
+            # in the last bits from seed 0 of a multi-seed run
             self.agent, self._init, self._run = _cached_jax_driver(
-                algo, self.config, self.env, self.total_vec_steps * self.num_envs
+                algo, self.config, self.env, self.total_vec_steps * self.num_envs, self.seeds == 1
             )
             self.carry = self._init(init_keys)
             self.host = None
