@@ -83,7 +83,8 @@ def _uniforms(w0, w1):
 
 
 class EngineState(NamedTuple):
-    tables: dict  # per seed: "q" (S or H·S, A) float32, "n" visit counts int32, "q2"/"n1" for double-q
+    tables: dict  # per seed: "q" (S or H·S, A) float32; "n" visit counts (int32) when the learner
+    # uses them (per-visit α, UCB exploration, UCB-Q); "q2" and "n1" (Q₁'s updates) for Double Q
     s: jax.Array  # (K,) current state
     t: jax.Array  # (K,) steps into the current episode
     pending: jax.Array  # (K,) Sarsa's already-chosen next action, -1 when none
@@ -146,6 +147,7 @@ class _Static:
     noisy: bool
     full_mask: bool
     record: bool
+    counts: bool  # keep visit counts n(s, a)
 
 
 _STATE_FIELDS = ("s", "t", "pending", "ep_return", "ep_count", "steps", "rng")
@@ -230,6 +232,8 @@ class TabularTrainer:
             random_start=int(np.count_nonzero(mdp.initial)) > 1,
             noisy=mdp.reward_std is not None and bool(np.any(mdp.reward_std > 0)),
             full_mask=bool(mdp.action_mask.all()), record=self.record,
+            counts=(algo == "ucb-q" or self.config.exploration == "ucb"
+                    or isinstance(self.config.alpha, schedules.Polynomial)),
         )
         self._consts = self._make_consts()
         self.state = self._init_state()
@@ -269,10 +273,13 @@ class TabularTrainer:
         q0 = float(self.config.q_init)
         if self.algo == "ucb-q":
             q0 = float(self.config.value_bound if self.config.value_bound is not None else st.H)
-        tables = {"q": jnp.full(shape, q0, jnp.float32), "n": jnp.zeros(shape, jnp.int32)}
+        tables = {"q": jnp.full(shape, q0, jnp.float32)}
+        if self.static.counts:
+            tables["n"] = jnp.zeros(shape, jnp.int32)
         if self.algo == "double-q":
             tables["q2"] = jnp.full(shape, q0, jnp.float32)
-            tables["n1"] = jnp.zeros(shape, jnp.int32)
+            if self.static.counts:
+                tables["n1"] = jnp.zeros(shape, jnp.int32)
         # Each seed's random stream: xoshiro128** seeded from fold_in(PRNGKey(seed), k). The first
         # start state is drawn from it like every later reset.
         rng_state = jax.vmap(lambda k: jnp.stack(rng.seed_state(k)))(self._seed_keys())
@@ -365,22 +372,29 @@ class TabularTrainer:
             if st.algo == "sarsa":
                 next_action = ex.sample_from_probs(next_probs, tie)
 
-            counts = scatter_add(tables["n"], row, a, live.astype(jnp.int32))
-            tables = {**tables, "n": counts}
+            # Visit counts cost ~15% of a step: kept only when the learner reads them.
+            if st.counts:
+                counts = scatter_add(tables["n"], row, a, live.astype(jnp.int32))
+                tables = {**tables, "n": counts}
+                n_after = gather_sa(counts, row, a)
+            else:
+                n_after = jnp.int32(1)
             batch = Batch(row, a, r, discount, next_row, next_mask, next_probs, next_action, coin, active)
             if st.algo == "double-q":
-                first = coin < 0.5
-                n1 = scatter_add(tables["n1"], row, a, (live & first).astype(jnp.int32))
-                tables = {**tables, "n1": n1}
-                n1_after = gather_sa(n1, row, a)
-                n2_after = gather_sa(counts, row, a) - n1_after
+                if st.counts:
+                    n1 = scatter_add(tables["n1"], row, a, (live & (coin < 0.5)).astype(jnp.int32))
+                    tables = {**tables, "n1": n1}
+                    n1_after = gather_sa(n1, row, a)
+                    n2_after = n_after - n1_after
+                else:
+                    n1_after = n2_after = n_after
                 tables = mod.update(tables, batch, alpha_value(cfg, n1_after, time, total),
                                     alpha_value(cfg, n2_after, time, total), tie)
             elif st.algo == "ucb-q":
                 tables = mod.update(tables, batch, horizon=H, c=float(cfg.c), iota=iota, gamma=float(cfg.gamma),
                                     value_bound=value_bound, next_is_last=t2 >= H)
             else:
-                tables = mod.update(tables, batch, alpha_value(cfg, gather_sa(counts, row, a), time, total))
+                tables = mod.update(tables, batch, alpha_value(cfg, n_after, time, total))
 
             ep_ret = carry.ep_return + r
             if st.random_start:
