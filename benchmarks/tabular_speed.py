@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--steps", type=int, default=4_000_000, help="env steps per timed single run")
     p.add_argument("--seeds", type=int, default=256)
-    p.add_argument("--seed-steps", type=int, default=200_000, help="env steps per seed in the many-seed runs")
+    p.add_argument("--seed-steps", type=int, default=65_536, help="env steps per seed in the many-seed runs")
     p.add_argument("--gym-steps", type=int, default=200_000)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--out", default=str(Path(__file__).parent / "results" / "tabular_speed.json"))
@@ -157,9 +157,12 @@ def main(argv=None) -> int:
         compile_and_first = time.perf_counter() - t
         rates = []
         for _ in range(args.repeats):
+            before = int(np.sum(np.asarray(trainer.state.steps)))
             t = time.perf_counter()
             trainer.run_chunk()
-            rates.append(steps * seeds / (time.perf_counter() - t))
+            elapsed = time.perf_counter() - t
+            # count the steps actually taken (a chunk may be capped below `steps`)
+            rates.append((int(np.sum(np.asarray(trainer.state.steps))) - before) / elapsed)
         return rates, compile_and_first
 
     run_one, run_many = make_numba(mdp.successors)

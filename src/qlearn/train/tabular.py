@@ -201,6 +201,9 @@ class TabularTrainer:
             chunk = min(chunk, self.steps_budget)
         # The chunk's output buffers are (seeds, chunk): keep them under ~16M entries each.
         self.chunk_size = max(1, min(chunk, MAX_CHUNK_ELEMENTS // self.seeds))
+        # Room for finished episodes per seed and chunk; a seed that fills it stops early and
+        # goes on in the next chunk (results do not depend on where chunks end).
+        self.episode_slots = max(1, min(self.chunk_size, max(64, self.chunk_size // 8)))
         if self.steps_budget > MAX_STEPS:
             raise QLearnError(f"steps must be at most {MAX_STEPS} per seed, got {self.steps_budget}.")
         if self.episodes_budget:
@@ -419,25 +422,36 @@ class TabularTrainer:
 
         budget_steps = st.steps_budget if steps_mode else self.max_steps
 
+        episode_slots = self.episode_slots
+
         def one_seed(state_k: EngineState, n_steps):
-            """Up to ``n_steps`` steps of one seed, stopping early once its budget is spent."""
+            """Up to ``n_steps`` steps of one seed, stopping early once its budget is spent or its
+            episode buffer is full (the rest simply runs in the next chunk)."""
             _, template = jax.eval_shape(step, state_k)
-            buffers = {k: jnp.zeros((length,), v.dtype) for k, v in template.items()}
+            # Finished episodes go to slot e: each step writes its running return and length
+            # there, and a finished episode moves e on, so slot e keeps the final values.
+            episodes = {"ret": jnp.zeros((episode_slots,), jnp.float32),
+                        "len": jnp.zeros((episode_slots,), jnp.int32)}
+            steps_out = {k: jnp.zeros((length,), v.dtype) for k, v in template.items()
+                         if k not in ("done", "ret", "len")}
 
             def running(loop):
-                i, carry, _ = loop
-                go = (i < n_steps) & (carry.steps < budget_steps)
+                i, e, carry, _, _ = loop
+                go = (i < n_steps) & (carry.steps < budget_steps) & (e < episode_slots)
                 if st.episodes_budget:
                     go = go & (carry.ep_count < st.episodes_budget)
                 return go
 
             def advance(loop):
-                i, carry, bufs = loop
+                i, e, carry, eps, recs = loop
                 carry, out = step(carry)
-                return i + 1, carry, {k: bufs[k].at[i].set(out[k]) for k in bufs}
+                eps = {"ret": eps["ret"].at[e].set(out["ret"]), "len": eps["len"].at[e].set(out["len"])}
+                recs = {k: recs[k].at[i].set(out[k]) for k in recs}
+                return i + 1, e + out["done"].astype(jnp.int32), carry, eps, recs
 
-            n, state_k, buffers = jax.lax.while_loop(running, advance, (jnp.int32(0), state_k, buffers))
-            return state_k, buffers, n
+            n, e, state_k, episodes, steps_out = jax.lax.while_loop(
+                running, advance, (jnp.int32(0), jnp.int32(0), state_k, episodes, steps_out))
+            return state_k, {**episodes, **steps_out}, n, e
 
         def chunk(state: EngineState, n_steps):
             # Seeds run one after another (lax.map), each as a scalar loop: see the module docstring.
@@ -452,7 +466,7 @@ class TabularTrainer:
                 chunk, mesh=Mesh(np.array(devices), ("seeds",)),
                 in_specs=(seeds_axis, replicated), out_specs=seeds_axis, check_vma=False,
             )
-        return jax.jit(chunk, donate_argnums=(0,))
+        return jax.jit(chunk, donate_argnums=(0,))  # (state, per-seed outputs, steps taken, episodes finished)
 
     # ------------------------------------------------------------------ driving
     @property
@@ -496,12 +510,13 @@ class TabularTrainer:
         if self.steps_budget:
             n_steps = min(n_steps, self.steps_budget - int(before.min()))
         start = _time.perf_counter()
-        self.state, out, counts = self._chunk_fn(self.state, jnp.int32(n_steps))
-        out, counts = jax.device_get((out, counts))
+        self.state, out, counts, finished = self._chunk_fn(self.state, jnp.int32(n_steps))
+        out, counts, finished = jax.device_get((out, counts, finished))
         elapsed = _time.perf_counter() - start
         self.wall_seconds += elapsed
-        k_idx, t_idx = np.nonzero(out["done"])  # row-major: by seed, then time
-        rets, lens = out["ret"][k_idx, t_idx], out["len"][k_idx, t_idx]
+        used = np.arange(self.episode_slots)[None, :] < finished[:, None]
+        k_idx, e_idx = np.nonzero(used)  # row-major: by seed, then time
+        rets, lens = out["ret"][k_idx, e_idx], out["len"][k_idx, e_idx]
         self._episodes[0].append(k_idx.astype(np.int32))
         self._episodes[1].append(rets.astype(np.float64))
         self._episodes[2].append(lens.astype(np.int64))
