@@ -1,12 +1,12 @@
-"""xoshiro128** inside the scan, seeded per chunk by ``jax.random``.
+"""xoshiro128** inside the training loop, seeded by ``jax.random``.
 
 jax.random's threefry costs about 30 ns per 32-bit word on a CPU core — more than the whole
 tabular update it feeds — and drawing a block per chunk must also write and re-read it. The
-engine therefore seeds one xoshiro128** state per seed and chunk from
-``jax.random.bits(fold_in(key, chunk))`` and advances it inside the scan (a dozen integer ops
-per word). xoshiro128** (Blackman & Vigna, "Scrambled linear pseudorandom number generators",
-2018/2021) passes BigCrush; its 2^128 − 1 period is far beyond any chunk. Same key ⇒ same
-stream, so runs stay bit-for-bit reproducible and resumable at chunk boundaries.
+engine therefore seeds one xoshiro128** state per seed from ``jax.random.bits(key)``, carries it
+in the trainer state and advances it inside the loop (a dozen integer ops per word).
+xoshiro128** (Blackman & Vigna, "Scrambled linear pseudorandom number generators", 2018/2021)
+passes BigCrush; its period 2^128 − 1 is far beyond any run. Same key ⇒ same stream, so runs are
+bit-for-bit reproducible and resumable, whatever the chunk size.
 """
 
 from __future__ import annotations

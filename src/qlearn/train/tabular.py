@@ -1,13 +1,13 @@
 """The jitted tabular engine: every tabular learner, any TabularMDP, many seeds in one program.
 
-Each chunk of env steps is one compiled program. Inside it the seeds run one after another
-(``lax.map``), each as a ``lax.scan`` over scalar state: on a CPU, XLA compiles the scalar
+One compiled program runs a chunk of env steps for all seeds. Inside it the seeds run one after
+another (``lax.map``), each as a ``while_loop`` over scalar state: on a CPU, XLA compiles the
 dynamic slices of one seed's table far better than the gathers and scatters that ``vmap`` over
-seeds produces (measured: 7M vs under 1M steps/s). Seeds are also spread over one XLA CPU
-device per core with ``shard_map``. Randomness is seeded per chunk and seed: a xoshiro128**
-state (``qlearn.core.rng``) from ``fold_in(fold_in(PRNGKey(seed), k), chunk)``, so
+seeds produces (measured: 7M+ against under 1M steps/s). Seeds are also spread over one XLA CPU
+device per core with ``shard_map``. Each seed draws from its own xoshiro128** stream
+(``qlearn.core.rng``), seeded from ``fold_in(PRNGKey(seed), k)`` and carried in the state, so
 
-- the same ``seed`` gives bit-identical tables;
+- the same ``seed`` gives bit-identical tables, whatever the chunk size;
 - seed k of a K-seed run is the same run as seed k of any other number of seeds;
 - a run checkpointed between chunks and restored continues bit-identically.
 
