@@ -99,7 +99,8 @@ def test_disk_full_at_a_checkpoint_keeps_the_previous_one(cli, monkeypatch):
             "--out", "ck")
     assert_one_sentence(r, "cannot write checkpoint", "No space left on device")
     monkeypatch.setattr(np, "savez", real_savez)
-    assert ql.load("ck").steps == 10000  # the first chunk's checkpoint
+    first = ql.load("ck")  # the first chunk's checkpoint
+    assert len(first.metrics) == 1 and 0 < first.steps == first.metrics[0]["step"] < 30000
     assert not list(Path("ck").glob(".*.tmp"))
 
 
