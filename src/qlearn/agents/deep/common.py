@@ -52,6 +52,11 @@ class DeepAgent(NamedTuple):
     epsilon: Callable[[jax.Array], jax.Array]  # step -> exploration rate
 
 
+def help_text(text: str) -> dict:
+    """Field metadata: the sentence the CLI shows for a Config field."""
+    return {"help": text}
+
+
 def linear_schedule(start: float, end: float, duration: float) -> Callable[[jax.Array], jax.Array]:
     """start → end linearly over ``duration`` (in the unit of the argument), then constant."""
 

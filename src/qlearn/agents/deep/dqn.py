@@ -33,6 +33,7 @@ from qlearn.agents.deep.common import (
     check_choice,
     check_net_arch,
     epsilon_greedy,
+    help_text as _help,
     linear_schedule,
 )
 from qlearn.core import losses
@@ -40,10 +41,6 @@ from qlearn.core.networks import QNetwork
 from qlearn.errors import QLearnError, check_range
 from qlearn.replay import prioritized as per
 from qlearn.replay import uniform
-
-
-def _help(text: str) -> dict:
-    return {"help": text}
 
 
 @dataclass(frozen=True)

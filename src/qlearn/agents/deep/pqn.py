@@ -22,15 +22,12 @@ from qlearn.agents.deep.common import (
     check_bool,
     check_net_arch,
     epsilon_greedy,
+    help_text as _help,
     linear_schedule,
 )
 from qlearn.core import losses
 from qlearn.core.networks import QNetwork
 from qlearn.errors import QLearnError, check_range
-
-
-def _help(text: str) -> dict:
-    return {"help": text}
 
 
 @dataclass(frozen=True)
