@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from qlearn.backend import enable_compile_cache, prepare_for_deep
+from qlearn.backend import enable_compile_cache
 from qlearn.errors import QLearnError, unknown_name
 
 COMMANDS = {
@@ -43,10 +43,8 @@ COMMANDS = {
 }
 DEFAULT_ENV = "gridworld"
 DEFAULT_ALGO = "q-learning"
-DEFAULT_DEEP_ENV = "CartPole-v1"
 DEFAULT_SEEDS = 16
 DEFAULT_TABULAR_EPISODES = 1000
-DEFAULT_DEEP_STEPS = 100_000
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
@@ -443,8 +441,8 @@ def cmd_train(argv: list[str]) -> int:
     _check_unknown(parser, extras)
     args.argv = list(argv)
     out = Output(json_mode=args.json, quiet=args.quiet)
-    if entry.kind == "deep" and args.resume is None:
-        prepare_for_deep(args.seeds or 1)  # before resolving the env starts JAX's backend (qlearn.backend)
+    if args.resume is None:
+        entry.family.prepare_backend(args.seeds or 1)  # before resolving the env starts JAX's backend
     enable_compile_cache()
     if args.resume is not None:
         given = [flag_name(n) for n in hp_names if getattr(args, f"hp_{n}") is not None]
@@ -460,43 +458,42 @@ def cmd_train(argv: list[str]) -> int:
     return _train_fresh(args, entry, out)
 
 
-def _validate_budget(args: argparse.Namespace, kind: str) -> tuple[int | None, int | None]:
+def _validate_budget(args: argparse.Namespace, entry: Any) -> tuple[int | None, int | None]:
     from qlearn.errors import check_range
 
+    family = entry.family
     if args.seeds is None:
-        args.seeds = DEFAULT_SEEDS if kind == "tabular" else 1
+        args.seeds = family.default_seeds
     check_range("--seeds", args.seeds, 1, None, integer=True)
     args.seed = 0 if args.seed is None else args.seed
     check_range("--seed", args.seed, 0, 2**31 - 1, integer=True)
     check_range("--checkpoint-every", args.checkpoint_every, 0, None)
+    family.check_budget(entry.name, args.steps, args.episodes, prefix="--")
     if args.steps is not None:
         check_range("--steps", args.steps, 1, None, integer=True)
         return args.steps, None
-    if args.episodes is not None and kind != "tabular":
-        raise QLearnError("deep algorithms take a --steps budget, not --episodes.")
     if args.episodes is not None:
         check_range("--episodes", args.episodes, 1, None, integer=True)
         return None, args.episodes
-    if kind == "tabular":
-        return None, DEFAULT_TABULAR_EPISODES
-    return DEFAULT_DEEP_STEPS, None
+    default = family.default_budget_kwargs()
+    return default.get("steps"), default.get("episodes")
 
 
 def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
     import qlearn as ql
     from qlearn.io.rundir import RunDir, default_run_dir
 
-    steps, episodes = _validate_budget(args, entry.kind)
+    steps, episodes = _validate_budget(args, entry)
     hyper = hyperparameters_from_args(args, entry.config_cls)
     config = entry.config_cls(**hyper)  # validates every value before anything is written
-    if entry.kind == "deep" and not (args.grid or args.start or args.walls or args.env_arg):
+    if not entry.family.finite_env and not (args.grid or args.start or args.walls or args.env_arg):
         from qlearn.train.deep import resolve_env
 
-        env_name = args.env or DEFAULT_DEEP_ENV
+        env_name = args.env or entry.family.default_env
         env = resolve_env(env_name)  # JAX (gymnax) names and gymnasium:ID; fails here, before any file
     else:
         env, env_name = build_env(args)
-    if entry.kind == "tabular" and not is_finite(env):
+    if entry.family.finite_env and not is_finite(env):
         raise QLearnError(
             f"algorithm '{entry.name}' is tabular and needs a finite environment; '{env_name}' is not one "
             "(use a deep algorithm such as dqn)."
@@ -505,7 +502,7 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
     spec = getattr(env, "spec", None)
     rundir.write_config({
         "algo": entry.name,
-        "algo_kind": entry.kind,
+        "algo_kind": entry.kind,  # the family, for readers of the run directory
         "env": env_name,
         "env_spec": spec if isinstance(spec, dict) else None,
         "hyperparameters": config_to_dict(config),
@@ -542,8 +539,9 @@ def _resume(args: argparse.Namespace, out: Output) -> int:
 
     rundir = RunDir.open(args.resume)
     config = rundir.read_config()
-    if config.get("algo_kind") == "deep":
-        prepare_for_deep(int(config.get("seeds", 1)))
+    from qlearn.agents.registry import get_algo
+
+    get_algo(config.get("algo")).family.prepare_backend(int(config.get("seeds", 1)))
     if rundir.summary_path.is_file():
         summary = rundir.read_summary()
         if summary.get("status") == "complete":

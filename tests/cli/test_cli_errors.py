@@ -132,7 +132,7 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_nothing(cli):
 
 def test_deep_mistakes_are_caught_before_any_file(cli):
     assert_one_sentence(cli("train", "Nope-v1", "--algo", "dqn", "--out", "d"), "Did you mean 'CartPole-v1'?")
-    assert_one_sentence(cli("train", "--algo", "dqn", "--episodes", "5", "--out", "d"), "take a --steps budget")
+    assert_one_sentence(cli("train", "--algo", "dqn", "--episodes", "5", "--out", "d"), "takes a --steps budget, not --episodes")
     assert_one_sentence(cli("train", "--algo", "dqn", "--net-arch", "a,b", "--out", "d"), "--net-arch must be integers")
     assert not Path("d").exists()
 

@@ -47,7 +47,7 @@ def test_engine_transitions_replay_to_the_same_table():
         run = trainer.run()
         tr = {k: v[0] for k, v in run.transitions.items()}
         # Sarsa's last update used the action it will take next: kept in the trainer state.
-        following = np.append(tr["action"][1:], int(np.asarray(trainer.state.pending)[0]))
+        following = np.append(tr["action"][1:], int(np.asarray(trainer.state.learner.carry["pending"])[0]) if algo == "sarsa" else -1)
         q = np.zeros((4, 2))
         for i in range(300):
             s, a, r, s2 = tr["obs"][i], tr["action"][i], tr["reward"][i], tr["next_obs"][i]
@@ -178,8 +178,8 @@ def test_custom_mdp_round_trips_through_a_checkpoint(tmp_path):
 def test_double_q_reports_the_mean_of_its_tables():
     t = TabularTrainer(chain(3), "double-q", steps=200, epsilon=0.5)
     t.run()
-    q1 = np.asarray(t.state.tables["q"])[0]
-    q2 = np.asarray(t.state.tables["q2"])[0]
+    q1 = np.asarray(t.state.learner.tables["q"])[0]
+    q2 = np.asarray(t.state.learner.tables["q2"])[0]
     np.testing.assert_allclose(t.result().q[0], (q1 + q2) / 2)
     assert not np.array_equal(q1, q2)
 
@@ -257,3 +257,26 @@ def test_huge_budgets_are_clamped_or_refused():
     assert t.max_steps == 2**31 - 1
     with pytest.raises(QLearnError, match="at most"):
         TabularTrainer(chain(), steps=2**31)
+
+
+def test_a_second_run_with_the_same_shapes_compiles_nothing_and_uses_its_own_values():
+    from qlearn.train import tabular
+
+    mdp = chain(4)
+    ql.train(mdp, steps=50, seeds=2, alpha=0.1, gamma=0.9, epsilon=0.1)
+    programs = dict(tabular._PROGRAMS)
+    # other α, γ, ε, q_init, budget and seed: the same compiled program, its own numbers
+    for alpha, gamma, q0 in ((0.5, 0.8, 0.5), (0.25, 0.5, 2.0)):
+        run = ql.train(mdp, steps=1, seeds=2, seed=7, alpha=alpha, gamma=gamma, epsilon=0.3, q_init=q0,
+                       record_transitions=False)
+        assert tabular._PROGRAMS.keys() == programs.keys()
+        assert all(p._cache_size() == 1 for p in tabular._PROGRAMS.values())
+        expected = q0 + alpha * (gamma * q0 - q0)  # the first update from state 0, reward 0
+        touched = run.q[:, 0][run.q[:, 0] != q0]
+        np.testing.assert_allclose(touched, expected, rtol=1e-6)
+        assert touched.size == 2  # one update per seed
+    # a schedule's numbers are values too; its kind is part of the program
+    ql.train(mdp, steps=50, seeds=2, epsilon="linear:1,0.1,0.5")
+    n = len(tabular._PROGRAMS)
+    ql.train(mdp, steps=80, seeds=2, epsilon="linear:0.5,0.2,0.3")
+    assert len(tabular._PROGRAMS) == n

@@ -1,17 +1,73 @@
-"""Algorithms by name.
+"""Algorithms and their families, by name.
 
-Each algorithm registers a frozen ``Config`` dataclass (its hyperparameters, each field with a
-``metadata={"help": ...}`` sentence and a default, validated in ``__post_init__``), a one-line
-description and its kind: ``"tabular"`` (trained by ``qlearn.train.tabular``) or ``"deep"``
-(trained by ``qlearn.train.deep``). The CLI generates its flags from these Configs.
+Every algorithm belongs to a **family**: a learner protocol plus the one trainer that runs any
+learner of that protocol. An algorithm registers
+
+- its frozen ``Config`` dataclass (hyperparameters, each field with a default and a
+  ``metadata={"help": ...}`` sentence, validated in ``__post_init__``),
+- its family (a :class:`Family`),
+- its ``learner``: what builds it for that family's trainer (a tabular learner class, a deep
+  agent builder), and a one-line description.
+
+The API (``qlearn.train`` / ``load`` / ``evaluate``), the CLI and ``--resume`` dispatch through
+these entries: nothing outside an algorithm's own file compares its name, and nothing outside a
+family's trainer asks which family it is. A new family (games, options, continuous actions) is a
+:class:`Family` and a trainer; a new algorithm is one file and one :func:`register_algo` call.
 """
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from typing import Any
 
-from qlearn.errors import unknown_name
+from qlearn.errors import QLearnError, unknown_name
+
+
+def _import(path: str) -> Any:
+    module, _, attr = path.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+@dataclass(frozen=True)
+class Family:
+    """What the shell needs to know about a family of algorithms.
+
+    ``trainer`` is ``"module:Class"`` of the family's trainer. Its constructor takes
+    ``(env, algo, *, steps, episodes, seeds, seed, **options_and_hyperparameters)``; it has
+    ``run_chunk() -> dict``, ``done``, ``step``, ``run(callback) -> run``, ``result()``,
+    ``checkpoint(dir)``, ``restore(dir)`` and ``from_checkpoint(meta, arrays)``; its checkpoints
+    record ``"kind": <family name>``. ``prepare`` (``"module:function"``, optional) is called with
+    the seed count before the env is resolved, while JAX's backend may still be configured.
+    """
+
+    name: str
+    trainer: str
+    description: str
+    budgets: tuple[str, ...]  # budget kinds the trainer accepts, first = default kind
+    default_budget: int  # default amount of the first budget kind
+    default_seeds: int
+    default_env: str
+    finite_env: bool  # the trainer needs a finite env (one with to_mdp())
+    prepare: str | None = None
+
+    def trainer_cls(self) -> Any:
+        return _import(self.trainer)
+
+    def prepare_backend(self, seeds: int) -> None:
+        if self.prepare is not None:
+            _import(self.prepare)(seeds)
+
+    def default_budget_kwargs(self) -> dict[str, int]:
+        return {self.budgets[0]: self.default_budget}
+
+    def check_budget(self, algo: str, steps: Any, episodes: Any, prefix: str = "") -> None:
+        """One sentence if a budget kind is given that this family's trainer does not take
+        (``prefix="--"`` spells them as the CLI's flags)."""
+        for kind, value in (("steps", steps), ("episodes", episodes)):
+            if value is not None and kind not in self.budgets:
+                allowed = " or ".join(prefix + b for b in self.budgets)
+                raise QLearnError(f"algorithm '{algo}' takes a {allowed} budget, not {prefix}{kind}.")
 
 
 @dataclass(frozen=True)
@@ -19,28 +75,39 @@ class AlgoEntry:
     name: str
     config_cls: type
     description: str
-    kind: str  # "tabular" or "deep"
+    family: Family
+    learner: Any  # what the family's trainer builds its learner from
+
+    @property
+    def kind(self) -> str:
+        """The family's name, as ``qlearn list`` shows it."""
+        return self.family.name
 
 
 _ALGOS: dict[str, AlgoEntry] = {}
+_FAMILIES: dict[str, Family] = {}
 
 
-def register_algo(name: str, config_cls: type, description: str, kind: str) -> None:
-    _ALGOS[name] = AlgoEntry(name, config_cls, description, kind)
+def register_family(family: Family) -> Family:
+    _FAMILIES[family.name] = family
+    return family
+
+
+def register_algo(name: str, config_cls: type, description: str, family: Family, learner: Any) -> None:
+    if family.name not in _FAMILIES:
+        register_family(family)
+    _ALGOS[name] = AlgoEntry(name, config_cls, description, family, learner)
 
 
 def _load_builtins() -> None:
+    import qlearn.agents.deep  # noqa: F401
     import qlearn.agents.tabular  # noqa: F401
-
-    try:
-        import qlearn.agents.deep  # noqa: F401
-    except ImportError:  # the deep package may be absent in a partial checkout
-        pass
 
 
 def list_algos() -> list[AlgoEntry]:
     _load_builtins()
-    return sorted(_ALGOS.values(), key=lambda e: (e.kind != "tabular", e.name))
+    order = list(_FAMILIES)
+    return sorted(_ALGOS.values(), key=lambda e: (order.index(e.family.name), e.name))
 
 
 def get_algo(name: Any) -> AlgoEntry:
@@ -49,3 +116,12 @@ def get_algo(name: Any) -> AlgoEntry:
     if entry is None:
         raise unknown_name("algorithm", name, _ALGOS)
     return entry
+
+
+def get_family(name: Any) -> Family:
+    """The family that wrote a checkpoint (its ``kind``)."""
+    _load_builtins()
+    family = _FAMILIES.get(name) if isinstance(name, str) else None
+    if family is None:
+        raise QLearnError(f"checkpoint is of unknown kind {name!r}; this qlearn knows {', '.join(_FAMILIES)}.")
+    return family

@@ -10,6 +10,10 @@ Even-Dar & Mansour (2003), where n counts the updates of that state-action pair.
 Every schedule is a frozen dataclass, evaluates inside jit (``value(t, total)``), prints itself
 as the text the CLI accepts (``str(linear(1, .05, .5)) == 'linear:1.0,0.05,0.5'``) and can be
 parsed back with :func:`parse`.
+
+Inside a compiled program a schedule is its kind (static) and its numbers (values): ``params(total)``
+gives the numbers on the host (computed in float64, then float32) and ``at(params, t)`` evaluates
+them, so runs that differ only in a schedule's numbers or the budget share one compiled program.
 """
 
 from __future__ import annotations
@@ -17,8 +21,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import jax.numpy as jnp
+import numpy as np
 
 from qlearn.errors import QLearnError, check_range, unknown_name
+
+
+def _f32(x: float) -> np.float32:
+    return np.float32(x)
 
 
 @dataclass(frozen=True)
@@ -26,7 +35,14 @@ class Constant:
     value_: float
 
     def value(self, t, total):
-        return jnp.asarray(self.value_, jnp.float32) + 0.0 * jnp.asarray(t, jnp.float32)
+        return self.at(self.params(total), t)
+
+    def params(self, total) -> tuple:
+        return (_f32(self.value_),)
+
+    @staticmethod
+    def at(p, t):
+        return jnp.asarray(p[0], jnp.float32) + 0.0 * jnp.asarray(t, jnp.float32)
 
     def __str__(self) -> str:
         return repr(float(self.value_))
@@ -39,9 +55,16 @@ class Linear:
     fraction: float
 
     def value(self, t, total):
-        span = jnp.maximum(self.fraction * total, 1e-12)
+        return self.at(self.params(total), t)
+
+    def params(self, total) -> tuple:
+        return (_f32(self.start), _f32(self.end - self.start), _f32(max(self.fraction * float(total), 1e-12)))
+
+    @staticmethod
+    def at(p, t):
+        start, delta, span = p
         progress = jnp.clip(jnp.asarray(t, jnp.float32) / span, 0.0, 1.0)
-        return (self.start + (self.end - self.start) * progress).astype(jnp.float32)
+        return (start + delta * progress).astype(jnp.float32)
 
     def __str__(self) -> str:
         return f"linear:{float(self.start)},{float(self.end)},{float(self.fraction)}"
@@ -54,8 +77,16 @@ class Exponential:
     decay: float
 
     def value(self, t, total):
-        v = self.start * jnp.power(jnp.float32(self.decay), jnp.asarray(t, jnp.float32))
+        return self.at(self.params(total), t)
+
+    def params(self, total) -> tuple:
         lo, hi = min(self.start, self.end), max(self.start, self.end)
+        return (_f32(self.start), _f32(self.decay), _f32(lo), _f32(hi))
+
+    @staticmethod
+    def at(p, t):
+        start, decay, lo, hi = p
+        v = start * jnp.power(decay, jnp.asarray(t, jnp.float32))
         return jnp.clip(v, lo, hi).astype(jnp.float32)
 
     def __str__(self) -> str:
@@ -69,7 +100,15 @@ class Polynomial:
     omega: float
 
     def value_per_visit(self, n):
-        return jnp.power(jnp.maximum(jnp.asarray(n, jnp.float32), 1.0), -self.omega)
+        return self.at(self.params(None), n)
+
+    def params(self, total) -> tuple:
+        return (_f32(-self.omega),)
+
+    @staticmethod
+    def at(p, n):
+        """α for the n-th visit (``n`` counts this visit)."""
+        return jnp.power(jnp.maximum(jnp.asarray(n, jnp.float32), 1.0), p[0])
 
     def __str__(self) -> str:
         return f"poly:{float(self.omega)}"

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qlearn.agents.deep import AGENT_BUILDERS
+from qlearn.agents.deep import DEEP
 from qlearn.agents.deep.common import DeepAgent, EnvInfo, Transition, config_dict
 from qlearn.agents.registry import get_algo
 from qlearn.backend import prepare_for_deep, seed_devices
@@ -63,7 +63,7 @@ def jit_once(fun, **kwargs):
 def make_config(algo: str, hyperparameters: dict[str, Any]) -> Any:
     """The algorithm's Config from keyword hyperparameters (RL Zoo spellings accepted)."""
     entry = get_algo(algo)
-    if entry.kind != "deep":
+    if entry.family is not DEEP:
         raise QLearnError(f"algo '{algo}' is a {entry.kind} algorithm, not a deep one.")
     hp = dict(hyperparameters)
     hp.pop("policy", None)  # RL Zoo: "MlpPolicy" / "CnnPolicy"; the torso follows the observation
@@ -104,7 +104,7 @@ def _parse_policy_kwargs(value: Any) -> dict[str, Any]:
 
 
 def build_agent(algo: str, config: Any, info: EnvInfo, total_env_steps: int) -> DeepAgent:
-    return AGENT_BUILDERS[algo](config, info, total_env_steps)
+    return get_algo(algo).learner(config, info, total_env_steps)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -440,6 +440,19 @@ class DeepTrainer:
             self.run_chunk()
         return self.result()
 
+    def run(self, callback: Callable[[Any, dict], Any] | None = None) -> DeepRun:
+        """Train to the end (``callback(trainer, metrics)`` after each chunk; False stops)."""
+        if callback is not None:
+            if not callable(callback):
+                raise QLearnError(f"callback must be callable or None, got {callback!r}.")
+            self.callback = callback
+        return self.train()
+
+    @classmethod
+    def load_run(cls, directory, meta: dict, arrays: dict) -> DeepRun:
+        """The run in a checkpoint directory (``qlearn.load``)."""
+        return load_deep(directory)
+
     # -- results -------------------------------------------------------------------------------
     def episode_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         rets = [np.concatenate(r) if r else np.zeros(0, np.float32) for r in self._returns]
@@ -624,9 +637,9 @@ class DeepRun:
         return int(a) if a.ndim == 0 else a
 
     # -- evaluation ----------------------------------------------------------------------------
-    def evaluate(self, episodes: int = 20, seed: int | None = None) -> np.ndarray:
-        """Greedy returns, shape (seeds, episodes) numpy."""
-        return evaluate_deep(self, episodes, seed=seed)
+    def evaluate(self, episodes: int | None = None, seed: int | None = None) -> np.ndarray:
+        """Greedy returns, shape (seeds, episodes) numpy (20 episodes unless told)."""
+        return evaluate_deep(self, 20 if episodes is None else episodes, seed=seed)
 
     # -- saving --------------------------------------------------------------------------------
     def save(self, directory) -> None:

@@ -11,10 +11,16 @@ device per core with ``shard_map``. Each seed draws from its own xoshiro128** st
 - seed k of a K-seed run is the same run as seed k of any other number of seeds;
 - a run checkpointed between chunks and restored continues bit-identically.
 
-Per step and seed: act on the current state with the exploration rule (one uniform), sample the
+Per step and seed: act on the current state with the learner's policy (one uniform), sample the
 transition (one uniform, skipped for deterministic MDPs), update the learner, and on
 termination or truncation reset from the start distribution (one uniform, skipped for a single
 start state). Terminated transitions do not bootstrap; truncated ones (the time limit) do.
+
+The engine knows no algorithm: it runs any :class:`~qlearn.agents.tabular.base.TabularLearner`
+(the protocol is in that module) and carries its state without looking inside. The compiled
+chunk takes the learner's hyperparameters, the MDP's arrays and the budget as arguments, and is
+cached by what its code depends on (shapes, the learner's ``static_key``, the devices), so a
+second run with the same shapes compiles nothing.
 """
 
 from __future__ import annotations
@@ -29,35 +35,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from qlearn.agents.registry import get_algo
+from qlearn.agents.tabular.base import Clock, Draws, LearnerState, Problem, Step, TabularLearner, make_config
 from qlearn.backend import seed_devices as _seed_devices
-from qlearn.agents.tabular import double_q, expected_sarsa, q_learning, sarsa, ucb_q
-from qlearn.agents.tabular.base import (
-    Batch,
-    TabularConfig,
-    alpha_value,
-    gather_rows,
-    gather_sa,
-    make_config,
-    scatter_add,
-)
-from qlearn.core import exploration as ex
 from qlearn.core import rng
-from qlearn.core import schedules
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
-
-_MODULES = {
-    "q-learning": q_learning,
-    "double-q": double_q,
-    "sarsa": sarsa,
-    "expected-sarsa": expected_sarsa,
-    "ucb-q": ucb_q,
-}
+from qlearn.io.checkpoint import flatten_tree, unflatten_tree
 
 DEFAULT_CHUNK = 10_000
 MAX_CHUNK_ELEMENTS = 1 << 24
 MAX_STEPS = 2**31 - 1  # per-seed step counters are int32
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 1: tables and Sarsa's pending action in the engine state (read too)
+_PROGRAM_CACHE_SIZE = 32
 
 
 _U21 = 1.0 / (1 << 21)
@@ -84,15 +73,16 @@ def _uniforms(w0, w1):
 
 
 class EngineState(NamedTuple):
-    tables: dict  # per seed: "q" (S or H·S, A) float32; "n" visit counts (int32) when the learner
-    # uses them (per-visit α, UCB exploration, UCB-Q); "q2" and "n1" (Q₁'s updates) for Double Q
+    learner: LearnerState  # per seed: the learner's tables and carry (the engine never looks inside)
     s: jax.Array  # (K,) current state
     t: jax.Array  # (K,) steps into the current episode
-    pending: jax.Array  # (K,) Sarsa's already-chosen next action, -1 when none
     ep_return: jax.Array  # (K,) undiscounted return of the current episode so far
     ep_count: jax.Array  # (K,) completed episodes
     steps: jax.Array  # (K,) env steps taken
     rng: jax.Array  # (K, 4) uint32 xoshiro128** state, carried from chunk to chunk
+
+
+_STATE_FIELDS = ("s", "t", "ep_return", "ep_count", "steps", "rng")
 
 
 def resolve_env(env: Any) -> tuple[Any, TabularMDP]:
@@ -118,25 +108,23 @@ def _positive_int(name: str, value: Any) -> int:
 
 @dataclass(frozen=True)
 class _Static:
-    """Everything the compiled chunk depends on besides its array inputs."""
+    """Everything the compiled chunk's code depends on besides the values of its inputs."""
 
-    algo: str
+    learner: tuple  # the learner's static_key
     K: int
     S: int
     A: int
-    H: int  # per-step tables (UCB-Q) or 1
-    limit: int  # truncation length, 0 = none
-    steps_budget: int  # 0 when the budget is episodes
-    episodes_budget: int  # 0 when the budget is steps
+    Ks: int  # width of the successor table
+    length: int  # chunk length when steps are recorded (per-step output buffers), else 0
+    episode_slots: int
+    steps_mode: bool  # budget in steps (else episodes)
+    has_limit: bool
     stochastic: bool
     random_start: bool
     noisy: bool
     full_mask: bool
     record: bool
-    counts: bool  # keep visit counts n(s, a)
-
-
-_STATE_FIELDS = ("s", "t", "pending", "ep_return", "ep_count", "steps", "rng")
+    devices: int
 
 
 def _next(state_row):
@@ -145,12 +133,149 @@ def _next(state_row):
     return w, jnp.stack(st)
 
 
+@jax.jit
+def _seed_streams(base_seed, seed_index, init_cdf):
+    """Each seed's xoshiro128** stream, seeded from fold_in(PRNGKey(seed), k), and its first start
+    state, drawn from the stream like every later reset."""
+    base = jax.random.PRNGKey(base_seed)
+    keys = jax.vmap(lambda k: jax.random.fold_in(base, k))(seed_index)
+    state = jax.vmap(lambda k: jnp.stack(rng.seed_state(k)))(keys)
+    w0, state = jax.vmap(_next)(state)
+    s0 = jnp.searchsorted(init_cdf, _uniform21(w0 >> 11), side="right").astype(jnp.int32)
+    return state, jnp.minimum(s0, init_cdf.shape[0] - 1)
+
+
+_PROGRAMS: dict[_Static, Any] = {}
+
+
+def compiled_chunk(static: _Static, learner: TabularLearner):
+    """The jitted chunk for ``static`` (built once per process and reused by every run that shares
+    it: the learner's hyperparameter values, the MDP's arrays and the budget are arguments)."""
+    program = _PROGRAMS.get(static)
+    if program is None:
+        if len(_PROGRAMS) >= _PROGRAM_CACHE_SIZE:
+            _PROGRAMS.pop(next(iter(_PROGRAMS)))
+        program = _PROGRAMS[static] = _build_chunk(static, learner)
+    return program
+
+
+def _build_chunk(st: _Static, learner: TabularLearner):
+    S, A, Ks = st.S, st.A, st.Ks
+    length, episode_slots = st.length, st.episode_slots
+    n_extra = learner.extra_uniforms
+
+    def step(carry: EngineState, hyper, env, budget):
+        """One env step and update of one seed."""
+        rng_state = tuple(carry.rng[j] for j in range(4))
+        w0, rng_state = rng.next_word(rng_state)
+        w1, rng_state = rng.next_word(rng_state)
+        u_act, u_env, u_reset, coin = _uniforms(w0, w1)
+        lstate = carry.learner
+        clock = Clock((carry.steps if st.steps_mode else carry.ep_count).astype(jnp.float32), budget["total"])
+
+        def mask_of(s):
+            return jnp.ones((A,), bool) if st.full_mask else env["mask"][s]
+
+        s, t = carry.s, carry.t
+        row = learner.row(s, t)
+        a = learner.choose(lstate, learner.policy(lstate, row, mask_of(s), hyper, clock), u_act)
+
+        # Environment: sample s' from the sparse successor table.
+        sa = s * A + a
+        if st.stochastic:
+            j = jnp.minimum(jnp.sum((env["cum"][sa] <= u_env).astype(jnp.int32)), Ks - 1)
+        else:
+            j = 0
+        s2, r, term = env["next"][sa, j], env["rew"][sa, j], env["term"][sa, j]
+        if st.noisy:
+            wa, rng_state = rng.next_word(rng_state)
+            wb, rng_state = rng.next_word(rng_state)
+            r = r + env["std"][sa] * _box_muller(wa, wb)
+        t2 = t + 1
+        trunc = (~term) & (t2 >= env["limit"]) if st.has_limit else jnp.bool_(False)
+        done = term | trunc
+        discount = hyper["gamma"] * (1.0 - term.astype(jnp.float32))
+
+        extra = []
+        for _ in range(n_extra):
+            w, rng_state = rng.next_word(rng_state)
+            extra.append(_uniform21(w >> 11))
+        transition = Step(row, a, r, discount, learner.row(s2, t2), mask_of(s2), t2, done)
+        lstate = learner.update(lstate, transition, hyper, clock, Draws(coin, tuple(extra)))
+
+        ep_ret = carry.ep_return + r
+        if st.random_start:
+            s0 = jnp.minimum(jnp.searchsorted(env["init_cdf"], u_reset, side="right"), S - 1).astype(jnp.int32)
+        else:
+            s0 = env["start"]
+        new = EngineState(
+            lstate,
+            jnp.where(done, s0, s2),
+            jnp.where(done, 0, t2),
+            jnp.where(done, 0.0, ep_ret),
+            carry.ep_count + done.astype(jnp.int32),
+            carry.steps + 1,
+            jnp.stack(rng_state),
+        )
+        out = {"done": done, "ret": ep_ret, "len": t2}
+        if st.record:
+            out.update(obs=s, action=a, reward=r, next_obs=s2, terminated=term, truncated=trunc,
+                       episode=carry.ep_count, valid=jnp.bool_(True))
+        return new, out
+
+    def one_seed(state_k: EngineState, hyper, env, budget, n_steps):
+        """Up to ``n_steps`` steps of one seed, stopping early once its budget is spent or its
+        episode buffer is full (the rest simply runs in the next chunk)."""
+        _, template = jax.eval_shape(step, state_k, hyper, env, budget)
+        # Finished episodes go to slot e: each step writes its running return and length
+        # there, and a finished episode moves e on, so slot e keeps the final values.
+        episodes = {"ret": jnp.zeros((episode_slots,), jnp.float32),
+                    "len": jnp.zeros((episode_slots,), jnp.int32)}
+        steps_out = {k: jnp.zeros((length,), v.dtype) for k, v in template.items()
+                     if k not in ("done", "ret", "len")}
+
+        def running(loop):
+            i, e, carry, _, _ = loop
+            go = (i < n_steps) & (carry.steps < budget["steps"]) & (e < episode_slots)
+            if not st.steps_mode:
+                go = go & (carry.ep_count < budget["episodes"])
+            return go
+
+        def advance(loop):
+            i, e, carry, eps, recs = loop
+            carry, out = step(carry, hyper, env, budget)
+            eps = {"ret": eps["ret"].at[e].set(out["ret"]), "len": eps["len"].at[e].set(out["len"])}
+            recs = {k: recs[k].at[i].set(out[k]) for k in recs}
+            return i + 1, e + out["done"].astype(jnp.int32), carry, eps, recs
+
+        n, e, state_k, episodes, steps_out = jax.lax.while_loop(
+            running, advance, (jnp.int32(0), jnp.int32(0), state_k, episodes, steps_out))
+        return state_k, {**episodes, **steps_out}, n, e
+
+    def chunk(state: EngineState, hyper, env, budget, n_steps):
+        # Seeds run one after another (lax.map), each as a scalar loop: see the module docstring.
+        return jax.lax.map(lambda s_k: one_seed(s_k, hyper, env, budget, n_steps), state)
+
+    devices = _seed_devices(st.K)
+    if len(devices) > 1:
+        from jax.sharding import Mesh, PartitionSpec
+
+        seeds_axis, replicated = PartitionSpec("seeds"), PartitionSpec()
+        chunk = jax.shard_map(
+            chunk, mesh=Mesh(np.array(devices), ("seeds",)),
+            in_specs=(seeds_axis, replicated, replicated, replicated, replicated), out_specs=seeds_axis,
+            check_vma=False,
+        )
+    return jax.jit(chunk, donate_argnums=(0,))  # (state, per-seed outputs, steps taken, episodes finished)
+
+
 class TabularTrainer:
     """Train a tabular learner chunk by chunk (see the module docstring).
 
     ``run_chunk()`` advances every seed by one chunk of env steps; ``done`` says whether the
     budget is spent; ``result()`` builds the :class:`~qlearn.train.run.Run`;
     ``checkpoint(dir)`` / ``TabularTrainer.restore(dir)`` save and resume exactly.
+    Without a budget it runs 1,000 episodes.
     """
 
     def __init__(
@@ -168,12 +293,14 @@ class TabularTrainer:
         **hyperparameters: Any,
     ):
         entry = get_algo(algo)
-        if entry.kind != "tabular":
+        if not (isinstance(entry.learner, type) and issubclass(entry.learner, TabularLearner)):
             raise QLearnError(f"algorithm '{algo}' is not tabular; use qlearn.train for it.")
         self.algo = algo
-        self.config: TabularConfig = make_config(entry.config_cls, hyperparameters)
+        self.config = make_config(entry.config_cls, hyperparameters)
         self.env, self.mdp = resolve_env(env)
-        if (steps is None) == (episodes is None):
+        if steps is None and episodes is None:
+            episodes = 1000
+        if steps is not None and episodes is not None:
             raise QLearnError("give exactly one budget: steps=N or episodes=N.")
         self.steps_budget = _positive_int("steps", steps) if steps is not None else 0
         self.episodes_budget = _positive_int("episodes", episodes) if episodes is not None else 0
@@ -183,8 +310,8 @@ class TabularTrainer:
         self.seed = int(seed)
         self.record = bool(record_transitions)
         chunk = _positive_int("chunk_size", chunk_size) if chunk_size is not None else DEFAULT_CHUNK
-        if self.steps_budget:
-            chunk = min(chunk, self.steps_budget)
+        # Not cut to a smaller steps budget: the chunk length is part of the compiled program
+        # (its episode slots and recorded steps), and a short run simply stops early in it.
         # The chunk's output buffers are (seeds, chunk): keep them under ~16M entries each.
         self.chunk_size = max(1, min(chunk, MAX_CHUNK_ELEMENTS // self.seeds))
         # Room for finished episodes per seed and chunk; a seed that fills it stops early and
@@ -201,30 +328,33 @@ class TabularTrainer:
             self.max_steps = self.steps_budget
 
         mdp = self.mdp
-        if self.episodes_budget and mdp.time_limit is None and algo != "ucb-q" and not mdp.terminates.any():
+        problem = Problem(mdp.num_states, mdp.num_actions, mdp.time_limit, self.steps_budget, self.episodes_budget)
+        self.learner: TabularLearner = entry.learner(self.config, problem)
+        self.limit = self.learner.time_limit(mdp.time_limit) or 0
+        if self.episodes_budget and not self.limit and not mdp.terminates.any():
             raise QLearnError(
                 f"env '{mdp.name}' never ends an episode (no terminal transition and no time limit); "
                 "give a steps budget (steps=N) instead of episodes."
             )
-        S, A = mdp.num_states, mdp.num_actions
-        H = 1
-        limit = mdp.time_limit or 0
-        if algo == "ucb-q":
-            H = ucb_q.resolve_horizon(self.config, mdp.time_limit)
-            limit = H if not limit else min(limit, H)
-        self.horizon = H if algo == "ucb-q" else None
         succ = mdp.successors
         self.static = _Static(
-            algo=algo, K=self.seeds, S=S, A=A, H=H, limit=limit,
-            steps_budget=self.steps_budget, episodes_budget=self.episodes_budget,
+            learner=self.learner.static_key, K=self.seeds, S=mdp.num_states, A=mdp.num_actions,
+            Ks=succ.next_state.shape[2], length=self.chunk_size if self.record else 0,
+            episode_slots=self.episode_slots,
+            steps_mode=bool(self.steps_budget), has_limit=bool(self.limit),
             stochastic=succ.next_state.shape[2] > 1,
             random_start=int(np.count_nonzero(mdp.initial)) > 1,
             noisy=mdp.reward_std is not None and bool(np.any(mdp.reward_std > 0)),
             full_mask=bool(mdp.action_mask.all()), record=self.record,
-            counts=(algo == "ucb-q" or self.config.exploration == "ucb"
-                    or isinstance(self.config.alpha, schedules.Polynomial)),
+            devices=len(_seed_devices(self.seeds)),
         )
-        self._consts = self._make_consts()
+        self._hyper = jax.tree.map(jnp.asarray, self.learner.hyper())
+        self._env_arrays = self._make_env_arrays()
+        self._budget = {
+            "steps": jnp.int32(self.steps_budget if self.steps_budget else self.max_steps),
+            "episodes": jnp.int32(self.episodes_budget),
+            "total": jnp.float32(float(self.steps_budget or self.episodes_budget)),
+        }
         self.state = self._init_state()
         self.chunk_index = 0
         self.wall_seconds = 0.0
@@ -234,225 +364,34 @@ class TabularTrainer:
         self._chunk_fn = None
 
     # ------------------------------------------------------------------ setup
-    def _make_consts(self) -> dict[str, jax.Array]:
+    def _make_env_arrays(self) -> dict[str, jax.Array]:
         mdp, st = self.mdp, self.static
         succ = mdp.successors
-        Ks = succ.next_state.shape[2]
+        init_cdf = np.cumsum(mdp.initial).astype(np.float32)
         c = {
-            "next": jnp.asarray(succ.next_state.reshape(st.S * st.A, Ks)),
-            "cum": jnp.asarray(succ.cum_prob.reshape(st.S * st.A, Ks)),
-            "rew": jnp.asarray(succ.reward.reshape(st.S * st.A, Ks)),
-            "term": jnp.asarray(succ.terminates.reshape(st.S * st.A, Ks)),
+            "next": jnp.asarray(succ.next_state.reshape(st.S * st.A, st.Ks)),
+            "cum": jnp.asarray(succ.cum_prob.reshape(st.S * st.A, st.Ks)),
+            "rew": jnp.asarray(succ.reward.reshape(st.S * st.A, st.Ks)),
+            "term": jnp.asarray(succ.terminates.reshape(st.S * st.A, st.Ks)),
             "mask": jnp.asarray(mdp.action_mask),
-            "init_cdf": jnp.asarray(np.cumsum(mdp.initial).astype(np.float32)),
+            "init_cdf": jnp.asarray(init_cdf),
+            "start": jnp.int32(int(np.argmax(np.cumsum(mdp.initial) > 0))),
+            "limit": jnp.int32(self.limit),
         }
         if st.noisy:
             c["std"] = jnp.asarray(mdp.reward_std.reshape(-1).astype(np.float32))
         return c
 
-    def _start_state(self) -> int:
-        return int(np.argmax(self._host_init_cdf() > 0))
-
-    def _host_init_cdf(self) -> np.ndarray:
-        return np.cumsum(self.mdp.initial)
-
     def _init_state(self) -> EngineState:
         st = self.static
-        shape = (st.K, st.H * st.S, st.A)
-        q0 = float(self.config.q_init)
-        if self.algo == "ucb-q":
-            q0 = float(self.config.value_bound if self.config.value_bound is not None else st.H)
-        tables = {"q": jnp.full(shape, q0, jnp.float32)}
-        if self.static.counts:
-            tables["n"] = jnp.zeros(shape, jnp.int32)
-        if self.algo == "double-q":
-            tables["q2"] = jnp.full(shape, q0, jnp.float32)
-            if self.static.counts:
-                tables["n1"] = jnp.zeros(shape, jnp.int32)
-        # Each seed's random stream: xoshiro128** seeded from fold_in(PRNGKey(seed), k). The first
-        # start state is drawn from it like every later reset.
-        rng_state = jax.vmap(lambda k: jnp.stack(rng.seed_state(k)))(self._seed_keys())
-        w0, rng_state = jax.vmap(lambda r: _next(r))(rng_state)
-        s0 = jnp.searchsorted(self._consts["init_cdf"], _uniform21(w0 >> 11), side="right").astype(jnp.int32)
-        s0 = jnp.minimum(s0, st.S - 1)
+        one = self.learner.init(self._hyper)
+        learner = jax.tree.map(lambda x: jnp.broadcast_to(x, (st.K, *jnp.shape(x))), one)
+        rng_state, s0 = _seed_streams(jnp.int32(self.seed), jnp.arange(st.K), self._env_arrays["init_cdf"])
 
         def z():
             return jnp.zeros(st.K, jnp.int32)
 
-        return EngineState(tables, s0, z(), z() - 1, jnp.zeros(st.K, jnp.float32), z(), z(), rng_state)
-
-    def _seed_keys(self) -> jax.Array:
-        base = jax.random.PRNGKey(self.seed)
-        return jax.vmap(lambda k: jax.random.fold_in(base, k))(jnp.arange(self.seeds))
-
-    # ------------------------------------------------------------------ the compiled chunk
-    def _build_chunk(self):
-        length = self.chunk_size
-        st = self.static
-        cfg = self.config
-        consts = self._consts
-        mod = _MODULES[st.algo]
-        S, A, H = st.S, st.A, st.H
-        gamma = jnp.float32(cfg.gamma)
-        steps_mode = st.steps_budget > 0
-        total = float(st.steps_budget if steps_mode else st.episodes_budget)
-        start_state = self._start_state()
-        Ks = consts["cum"].shape[1]
-        if st.algo == "ucb-q":
-            T = st.steps_budget if steps_mode else st.episodes_budget * H
-            iota = math.log(S * A * max(T, 1) / cfg.p)
-            value_bound = float(cfg.value_bound if cfg.value_bound is not None else H)
-
-        def row_of(s, t):
-            return s if H == 1 else jnp.minimum(t, H - 1) * S + s
-
-        def mask_of(s):
-            return jnp.ones((A,), bool) if st.full_mask else consts["mask"][s]
-
-        def policy_probs(tables, row, mask, time):
-            q_row = mod.acting_values(tables, row)
-            if cfg.exploration == "epsilon-greedy":
-                return ex.epsilon_greedy_probs(q_row, mask, cfg.epsilon.value(time, total))
-            if cfg.exploration == "softmax":
-                return ex.softmax_probs(q_row, mask, cfg.temperature.value(time, total))
-            return ex.ucb_probs(q_row, mask, gather_rows(tables["n"], row), cfg.c)
-
-        def step(carry: EngineState):
-            """One env step and update of one seed."""
-            rng_state = tuple(carry.rng[j] for j in range(4))
-            w0, rng_state = rng.next_word(rng_state)
-            w1, rng_state = rng.next_word(rng_state)
-            u_act, u_env, u_reset, coin = _uniforms(w0, w1)
-            tables = carry.tables
-            time = (carry.steps if steps_mode else carry.ep_count).astype(jnp.float32)
-            live = jnp.bool_(True)  # the loop stops a seed whose budget is spent
-            active = jnp.float32(1.0)
-
-            s, t = carry.s, carry.t
-            row = row_of(s, t)
-            a = ex.sample_from_probs(policy_probs(tables, row, mask_of(s), time), u_act)
-            if st.algo == "sarsa":
-                a = jnp.where(carry.pending >= 0, carry.pending, a)
-
-            # Environment: sample s' from the sparse successor table.
-            sa = s * A + a
-            if st.stochastic:
-                j = jnp.minimum(jnp.sum((consts["cum"][sa] <= u_env).astype(jnp.int32)), Ks - 1)
-            else:
-                j = 0
-            s2, r, term = consts["next"][sa, j], consts["rew"][sa, j], consts["term"][sa, j]
-            if st.noisy:
-                wa, rng_state = rng.next_word(rng_state)
-                wb, rng_state = rng.next_word(rng_state)
-                r = r + consts["std"][sa] * _box_muller(wa, wb)
-            t2 = t + 1
-            trunc = (~term) & (t2 >= st.limit) if st.limit else jnp.bool_(False)
-            done = term | trunc
-            discount = gamma * (1.0 - term.astype(jnp.float32))
-            next_row = row_of(s2, t2)
-            next_mask = mask_of(s2)
-
-            next_probs = next_action = tie = None
-            if st.algo in ("expected-sarsa", "sarsa"):
-                next_probs = policy_probs(tables, next_row, next_mask, time)
-            if st.algo in ("sarsa", "double-q"):
-                w2, rng_state = rng.next_word(rng_state)
-                tie = _uniform21(w2 >> 11)
-            if st.algo == "sarsa":
-                next_action = ex.sample_from_probs(next_probs, tie)
-
-            # Visit counts cost ~15% of a step: kept only when the learner reads them.
-            if st.counts:
-                counts = scatter_add(tables["n"], row, a, live.astype(jnp.int32))
-                tables = {**tables, "n": counts}
-                n_after = gather_sa(counts, row, a)
-            else:
-                n_after = jnp.int32(1)
-            batch = Batch(row, a, r, discount, next_row, next_mask, next_probs, next_action, coin, active)
-            if st.algo == "double-q":
-                if st.counts:
-                    n1 = scatter_add(tables["n1"], row, a, (live & (coin < 0.5)).astype(jnp.int32))
-                    tables = {**tables, "n1": n1}
-                    n1_after = gather_sa(n1, row, a)
-                    n2_after = n_after - n1_after
-                else:
-                    n1_after = n2_after = n_after
-                tables = mod.update(tables, batch, alpha_value(cfg, n1_after, time, total),
-                                    alpha_value(cfg, n2_after, time, total), tie)
-            elif st.algo == "ucb-q":
-                tables = mod.update(tables, batch, horizon=H, c=float(cfg.c), iota=iota, gamma=float(cfg.gamma),
-                                    value_bound=value_bound, next_is_last=t2 >= H)
-            else:
-                tables = mod.update(tables, batch, alpha_value(cfg, n_after, time, total))
-
-            ep_ret = carry.ep_return + r
-            if st.random_start:
-                s0 = jnp.minimum(jnp.searchsorted(consts["init_cdf"], u_reset, side="right"), S - 1).astype(jnp.int32)
-            else:
-                s0 = jnp.int32(start_state)
-            new = EngineState(
-                tables,
-                jnp.where(done, s0, s2),
-                jnp.where(done, 0, t2),
-                jnp.where(done, -1, next_action) if next_action is not None else carry.pending,
-                jnp.where(done, 0.0, ep_ret),
-                carry.ep_count + done.astype(jnp.int32),
-                carry.steps + 1,
-                jnp.stack(rng_state),
-            )
-            out = {"done": done, "ret": ep_ret, "len": t2}
-            if st.record:
-                out.update(obs=s, action=a, reward=r, next_obs=s2, terminated=term, truncated=trunc,
-                           episode=carry.ep_count, valid=live)
-            return new, out
-
-        budget_steps = st.steps_budget if steps_mode else self.max_steps
-
-        episode_slots = self.episode_slots
-
-        def one_seed(state_k: EngineState, n_steps):
-            """Up to ``n_steps`` steps of one seed, stopping early once its budget is spent or its
-            episode buffer is full (the rest simply runs in the next chunk)."""
-            _, template = jax.eval_shape(step, state_k)
-            # Finished episodes go to slot e: each step writes its running return and length
-            # there, and a finished episode moves e on, so slot e keeps the final values.
-            episodes = {"ret": jnp.zeros((episode_slots,), jnp.float32),
-                        "len": jnp.zeros((episode_slots,), jnp.int32)}
-            steps_out = {k: jnp.zeros((length,), v.dtype) for k, v in template.items()
-                         if k not in ("done", "ret", "len")}
-
-            def running(loop):
-                i, e, carry, _, _ = loop
-                go = (i < n_steps) & (carry.steps < budget_steps) & (e < episode_slots)
-                if st.episodes_budget:
-                    go = go & (carry.ep_count < st.episodes_budget)
-                return go
-
-            def advance(loop):
-                i, e, carry, eps, recs = loop
-                carry, out = step(carry)
-                eps = {"ret": eps["ret"].at[e].set(out["ret"]), "len": eps["len"].at[e].set(out["len"])}
-                recs = {k: recs[k].at[i].set(out[k]) for k in recs}
-                return i + 1, e + out["done"].astype(jnp.int32), carry, eps, recs
-
-            n, e, state_k, episodes, steps_out = jax.lax.while_loop(
-                running, advance, (jnp.int32(0), jnp.int32(0), state_k, episodes, steps_out))
-            return state_k, {**episodes, **steps_out}, n, e
-
-        def chunk(state: EngineState, n_steps):
-            # Seeds run one after another (lax.map), each as a scalar loop: see the module docstring.
-            return jax.lax.map(lambda s_k: one_seed(s_k, n_steps), state)
-
-        devices = _seed_devices(st.K)
-        if len(devices) > 1:
-            from jax.sharding import Mesh, PartitionSpec
-
-            seeds_axis, replicated = PartitionSpec("seeds"), PartitionSpec()
-            chunk = jax.shard_map(
-                chunk, mesh=Mesh(np.array(devices), ("seeds",)),
-                in_specs=(seeds_axis, replicated), out_specs=seeds_axis, check_vma=False,
-            )
-        return jax.jit(chunk, donate_argnums=(0,))  # (state, per-seed outputs, steps taken, episodes finished)
+        return EngineState(learner, s0, z(), jnp.zeros(st.K, jnp.float32), z(), z(), rng_state)
 
     # ------------------------------------------------------------------ driving
     @property
@@ -489,14 +428,15 @@ class TabularTrainer:
         if self.done:
             raise QLearnError("this run's budget is already spent.")
         if self._chunk_fn is None:
-            self._chunk_fn = self._build_chunk()
+            self._chunk_fn = compiled_chunk(self.static, self.learner)
             self._place()
         before = np.asarray(self.state.steps)
         n_steps = self.chunk_size
         if self.steps_budget:
             n_steps = min(n_steps, self.steps_budget - int(before.min()))
         start = _time.perf_counter()
-        self.state, out, counts, finished = self._chunk_fn(self.state, jnp.int32(n_steps))
+        self.state, out, counts, finished = self._chunk_fn(self.state, self._hyper, self._env_arrays, self._budget,
+                                                           jnp.int32(n_steps))
         out, counts, finished = jax.device_get((out, counts, finished))
         elapsed = _time.perf_counter() - start
         self.wall_seconds += elapsed
@@ -561,14 +501,8 @@ class TabularTrainer:
         return returns, lengths, counts
 
     def q_tables(self) -> np.ndarray:
-        """The table the agent acts on, (seeds, S, A) — (seeds, H, S, A) for UCB-Q."""
-        st = self.static
-        q = np.asarray(self.state.tables["q"], np.float64)
-        if self.algo == "double-q":
-            q = (q + np.asarray(self.state.tables["q2"], np.float64)) / 2.0
-        if self.algo == "ucb-q":
-            return q.reshape(st.K, st.H, st.S, st.A)
-        return q.reshape(st.K, st.S, st.A)
+        """The table the agent acts on, (seeds, S, A) — (seeds, H, S, A) for per-step tables."""
+        return self.learner.q_values(jax.device_get(self.state.learner.tables))
 
     def _raw_transitions(self) -> dict[str, np.ndarray]:
         """Each seed's recorded steps, concatenated over chunks and padded to the longest seed."""
@@ -643,8 +577,7 @@ class TabularTrainer:
 
     def state_arrays(self) -> dict[str, np.ndarray]:
         arrays: dict[str, np.ndarray] = {}
-        for name, v in self.state.tables.items():
-            arrays[f"tables/{name}"] = np.asarray(v)
+        arrays.update(flatten_tree(self.state.learner, "learner/"))
         for name in _STATE_FIELDS:
             arrays[f"state/{name}"] = np.asarray(getattr(self.state, name))
         for i, name in enumerate(("seed", "return", "length")):
@@ -684,13 +617,18 @@ class TabularTrainer:
         return cls.from_checkpoint(meta, arrays)
 
     @classmethod
+    def load_run(cls, directory, meta: dict[str, Any], arrays: dict[str, np.ndarray]):
+        """The run in a checkpoint directory (``qlearn.load``)."""
+        return cls.from_checkpoint(meta, arrays).result()
+
+    @classmethod
     def from_checkpoint(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> TabularTrainer:
         if meta.get("kind") != "tabular":
             raise QLearnError(f"checkpoint holds a '{meta.get('kind')}' run, not a tabular one.")
-        if meta.get("trainer_format_version") != FORMAT_VERSION:
+        if meta.get("trainer_format_version") not in (1, FORMAT_VERSION):
             raise QLearnError(
                 f"checkpoint has tabular format version {meta.get('trainer_format_version')!r}; "
-                f"this qlearn reads version {FORMAT_VERSION}."
+                f"this qlearn reads versions 1 and {FORMAT_VERSION}."
             )
         spec = meta["env"]
         if spec is None:
@@ -710,9 +648,11 @@ class TabularTrainer:
             seed=meta["seed"], record_transitions=meta["record_transitions"], chunk_size=meta["chunk_size"],
             max_steps=meta["max_steps"] if meta["episodes"] else None, **meta["hyperparameters"],
         )
-        tables = {k.split("/", 1)[1]: jnp.asarray(v) for k, v in arrays.items() if k.startswith("tables/")}
+        if meta["trainer_format_version"] == 1:
+            arrays = _arrays_from_version_1(arrays)
+        learner = jax.tree.map(jnp.asarray, unflatten_tree(trainer.state.learner, arrays, "learner/"))
         fields = {name: jnp.asarray(arrays[f"state/{name}"]) for name in _STATE_FIELDS}
-        trainer.state = EngineState(tables=tables, **fields)
+        trainer.state = EngineState(learner=learner, **fields)
         trainer.chunk_index = int(meta["chunk_index"])
         trainer.wall_seconds = float(meta["wall_seconds"])
         trainer.metrics = list(meta["metrics"])
@@ -723,6 +663,18 @@ class TabularTrainer:
                 valid = saved["valid"]
                 trainer._transitions = [{k: [v[i][valid[i]] for i in range(trainer.seeds)] for k, v in saved.items()}]
         return trainer
+
+
+def _arrays_from_version_1(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Version 1 kept the tables under ``tables/`` and Sarsa's pending action in the engine
+    state; version 2 keeps the learner's whole state under ``learner/``."""
+    out = dict(arrays)
+    for k, v in arrays.items():
+        if k.startswith("tables/"):
+            out["learner/tables/" + k[len("tables/"):]] = v
+    if "state/pending" in arrays:
+        out["learner/carry/pending"] = arrays["state/pending"]
+    return out
 
 
 def env_spec(env: Any) -> dict[str, Any] | None:

@@ -1,23 +1,35 @@
-"""Deep Q-learning agents: DQN with its extensions as options, and PQN."""
+"""Deep Q-learning agents: DQN with its extensions as options, and PQN, in the deep family."""
 
 from qlearn.agents.deep.common import DeepAgent, EnvInfo, Transition
 from qlearn.agents.deep.dqn import DQNConfig, make_dqn
 from qlearn.agents.deep.pqn import PQNConfig, make_pqn
-from qlearn.agents.registry import register_algo
+from qlearn.agents.registry import Family, register_algo, register_family
+
+DEEP = register_family(Family(
+    name="deep",
+    trainer="qlearn.train.deep:DeepTrainer",
+    description="deep agents on JAX envs (one jitted program) and Gymnasium envs (host loop)",
+    budgets=("steps",),
+    default_budget=100_000,
+    default_seeds=1,
+    default_env="CartPole-v1",
+    finite_env=False,
+    prepare="qlearn.backend:prepare_for_deep",
+))
 
 register_algo(
     "dqn",
     DQNConfig,
     "DQN with Double, Dueling, n-step, prioritized replay and C51 as options (Mnih et al. 2015).",
-    "deep",
+    DEEP,
+    make_dqn,
 )
 register_algo(
     "pqn",
     PQNConfig,
     "PQN: parallel envs, LayerNorm, Q(lambda), no replay and no target net (Gallici et al. 2024).",
-    "deep",
+    DEEP,
+    make_pqn,
 )
 
-AGENT_BUILDERS = {"dqn": make_dqn, "pqn": make_pqn}
-
-__all__ = ["AGENT_BUILDERS", "DQNConfig", "DeepAgent", "EnvInfo", "PQNConfig", "Transition", "make_dqn", "make_pqn"]
+__all__ = ["DEEP", "DQNConfig", "DeepAgent", "EnvInfo", "PQNConfig", "Transition", "make_dqn", "make_pqn"]

@@ -1,19 +1,40 @@
-"""The tabular learners, registered by name."""
+"""The tabular learners, registered by name in the tabular family."""
 
 from __future__ import annotations
 
-from qlearn.agents.registry import register_algo
-from qlearn.agents.tabular.base import TabularConfig
-from qlearn.agents.tabular.double_q import DoubleQConfig
-from qlearn.agents.tabular.expected_sarsa import ExpectedSarsaConfig
-from qlearn.agents.tabular.q_learning import QLearningConfig
-from qlearn.agents.tabular.sarsa import SarsaConfig
-from qlearn.agents.tabular.ucb_q import UCBQConfig
+from qlearn.agents.registry import Family, register_algo, register_family
+from qlearn.agents.tabular.base import TabularConfig, TabularLearner
+from qlearn.agents.tabular.double_q import DoubleQ, DoubleQConfig
+from qlearn.agents.tabular.expected_sarsa import ExpectedSarsa, ExpectedSarsaConfig
+from qlearn.agents.tabular.q_learning import QLearning, QLearningConfig
+from qlearn.agents.tabular.sarsa import Sarsa, SarsaConfig
+from qlearn.agents.tabular.ucb_q import UCBQ, UCBQConfig
 
-register_algo("q-learning", QLearningConfig, "Watkins' Q-learning: off-policy TD control toward max_a' Q(s', a').", "tabular")
-register_algo("double-q", DoubleQConfig, "Double Q-learning (van Hasselt 2010): two tables against maximization bias.", "tabular")
-register_algo("sarsa", SarsaConfig, "Sarsa: on-policy TD control toward Q(s', a') of the next action taken.", "tabular")
-register_algo("expected-sarsa", ExpectedSarsaConfig, "Expected Sarsa: TD control toward the policy's expected Q(s', ·).", "tabular")
-register_algo("ucb-q", UCBQConfig, "Q-learning with UCB-Hoeffding bonuses (Jin et al. 2018), episodic, horizon H.", "tabular")
+TABULAR = register_family(Family(
+    name="tabular",
+    trainer="qlearn.train.tabular:TabularTrainer",
+    description="tabular learners on finite MDPs, many seeds in one jitted program",
+    budgets=("episodes", "steps"),
+    default_budget=1000,
+    default_seeds=16,
+    default_env="gridworld",
+    finite_env=True,
+))
 
-__all__ = ["TabularConfig", "QLearningConfig", "DoubleQConfig", "SarsaConfig", "ExpectedSarsaConfig", "UCBQConfig"]
+
+def register_tabular(name: str, learner: type[TabularLearner], description: str) -> None:
+    """Register a tabular learner class (its ``config_cls`` holds its hyperparameters)."""
+    register_algo(name, learner.config_cls, description, TABULAR, learner)
+
+
+register_tabular("q-learning", QLearning, "Watkins' Q-learning: off-policy TD control toward max_a' Q(s', a').")
+register_tabular("double-q", DoubleQ, "Double Q-learning (van Hasselt 2010): two tables against maximization bias.")
+register_tabular("sarsa", Sarsa, "Sarsa: on-policy TD control toward Q(s', a') of the next action taken.")
+register_tabular("expected-sarsa", ExpectedSarsa, "Expected Sarsa: TD control toward the policy's expected Q(s', ·).")
+register_tabular("ucb-q", UCBQ, "Q-learning with UCB-Hoeffding bonuses (Jin et al. 2018), episodic, horizon H.")
+
+__all__ = [
+    "TABULAR", "TabularConfig", "TabularLearner", "register_tabular",
+    "QLearning", "QLearningConfig", "DoubleQ", "DoubleQConfig", "Sarsa", "SarsaConfig",
+    "ExpectedSarsa", "ExpectedSarsaConfig", "UCBQ", "UCBQConfig",
+]

@@ -1,15 +1,28 @@
-"""What every tabular learner shares: its Config fields and the batch an update sees.
+"""The tabular learner protocol, and what the tabular learners share.
 
-A tabular learner is a Config (hyperparameters, validated) plus two pure functions the engine in
-``qlearn.train.tabular`` calls inside its jitted scan, batched over seeds by hand:
+A tabular learner is one class, built once per run from its Config and the problem
+(``Learner(config, problem)``), that owns everything of its algorithm:
 
-- ``acting_values(tables, rows) -> (K, A)``: the action values the agent acts on in those rows;
-- ``update(tables, batch, config) -> tables``: one TD update per seed.
+- the **state** it keeps per seed, a :class:`LearnerState` of ``tables`` (a dict of arrays: Q,
+  a second table, visit counts, per-step tables ...) and ``carry`` (any per-seed pytree it needs
+  between steps, such as Sarsa's already-chosen next action). The engine
+  (``qlearn.train.tabular``) carries, checkpoints and restores both without looking inside;
+- ``hyper()``: its hyperparameters as arrays. They are *arguments* of the compiled program, not
+  constants in it, so a second run that differs only in α, γ, ε, a schedule's numbers or the
+  budget compiles nothing. ``static_key`` lists what the program's code depends on instead
+  (schedule kinds, which tables exist);
+- ``policy(state, row, mask, hyper, clock) -> (A,)``: the action distribution it acts with;
+  ``choose(state, probs, u) -> a`` samples it (Sarsa overrides this to take its pending action);
+- ``update(state, step, hyper, clock, draws) -> state``: one update from one transition, with one
+  signature for every learner; ``draws`` holds the engine's fair coin and ``extra_uniforms``
+  uniforms in [0, 1) drawn for this learner;
+- ``q_values(tables) -> numpy``: the table reported as ``run.q``.
 
-``tables`` is a dict of one seed's arrays: ``"q"`` (and ``"q2"`` for Double Q) of shape
-(rows, A) and ``"n"`` the visit counts, where row = s (or h·S + s for UCB-Q). Everything is
-unbatched (one seed, one transition): the engine loops over seeds instead of vmapping, because
-on the CPU XLA compiles scalar dynamic slices far better than batched gathers and scatters.
+All functions are unbatched (one seed, one transition, scalar indices): the engine runs seeds in
+turn rather than vmapping, because on the CPU XLA compiles scalar dynamic slices far better than
+batched gathers and scatters. :class:`TabularLearner` implements the shared part (exploration
+rules, per-visit counts, the step size); a learner usually writes ``init_tables`` and
+``update`` only. A new learner is one class and one ``register_algo`` call, nothing else.
 """
 
 from __future__ import annotations
@@ -19,26 +32,56 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from qlearn.core import exploration as ex
 from qlearn.core import schedules
 from qlearn.errors import QLearnError, check_range, unknown_name
 
 EXPLORATIONS = ("epsilon-greedy", "softmax", "ucb")
 
 
-class Batch(NamedTuple):
-    """One transition of one seed, as the update sees it (scalars; masks and probs are (A,))."""
+class LearnerState(NamedTuple):
+    """One seed's learner state: ``tables`` (dict of arrays) and ``carry`` (any pytree)."""
 
-    row: jax.Array  # row of (s) in the flat tables
+    tables: dict
+    carry: Any
+
+
+class Clock(NamedTuple):
+    """Schedule time (env steps under a steps budget, finished episodes under an episode budget)."""
+
+    time: jax.Array  # float32
+    total: jax.Array  # float32: the budget in the same unit
+
+
+class Step(NamedTuple):
+    """One transition of one seed, as a learner's update sees it (scalars; the mask is (A,))."""
+
+    row: jax.Array  # the learner's row of s (``learner.row(s, t)``)
     action: jax.Array
     reward: jax.Array
     discount: jax.Array  # γ·(1 − terminated)
     next_row: jax.Array
     next_mask: jax.Array  # (A,) allowed actions in s'
-    next_probs: jax.Array | None  # (A,) exploration policy at s' (Expected Sarsa)
-    next_action: jax.Array | None  # a' actually taken next (Sarsa)
-    coin: jax.Array | None  # uniform in [0, 1) (Double Q's table choice)
-    active: jax.Array  # 1.0 while the seed is still within its budget
+    next_t: jax.Array  # steps into the episode after this one
+    done: jax.Array  # the episode ended here (terminated or truncated)
+
+
+class Draws(NamedTuple):
+    coin: jax.Array  # 0. or 1., fair
+    uniforms: tuple  # ``extra_uniforms`` uniforms in [0, 1)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What a learner may read about the MDP and the run when it is built."""
+
+    num_states: int
+    num_actions: int
+    time_limit: int | None
+    budget_steps: int  # 0 under an episode budget
+    budget_episodes: int  # 0 under a steps budget
 
 
 def _value_or_schedule(name: str, value: Any) -> Any:
@@ -91,28 +134,129 @@ def make_config(config_cls: type, hyperparameters: dict[str, Any]) -> TabularCon
     names = {f.name for f in fields(config_cls)}
     for key in hyperparameters:
         if key not in names:
-            raise unknown_name(f"hyperparameter for this algorithm", key, names)
+            raise unknown_name("hyperparameter for this algorithm", key, names)
     try:
         return config_cls(**hyperparameters)
     except TypeError as e:  # pragma: no cover - dataclass signature mismatch
         raise QLearnError(str(e)) from None
 
 
-def alpha_value(config: TabularConfig, n_after, time, total):
-    """Step size for this update: per-visit polynomial, or a schedule of time."""
-    if isinstance(config.alpha, schedules.Polynomial):
-        return config.alpha.value_per_visit(n_after)
-    return config.alpha.value(time, total)
+def f32(x: Any) -> np.ndarray:
+    return np.asarray(x, np.float32)
 
 
-def gather_rows(table, row):
-    """Row ``row`` of a (rows, A) table: the action values of one state (a dynamic slice)."""
-    return table[row]
+class TabularLearner:
+    """The shared part of the tabular learners: acting by the configured exploration rule on
+    ``acting_values``, visit counts n(s, a) where something reads them, and the step size.
 
+    Subclasses set ``config_cls`` and write ``update`` (and ``init_tables`` / ``acting_values``
+    when they keep more than one Q table).
+    """
 
-def scatter_add(table, row, action, value):
-    return table.at[row, action].add(value)
+    config_cls: type = TabularConfig
+    extra_uniforms: int = 0  # uniforms per step the update needs beyond the engine's coin
+    # True when the code reads every hyperparameter value from ``hyper()`` (never from
+    # ``self.config`` while tracing): runs that differ in those values then share one compiled
+    # program. False (the safe default for a new learner) compiles once per Config.
+    values_in_hyper: bool = False
 
+    def __init__(self, config: TabularConfig, problem: Problem) -> None:
+        self.config = config
+        self.problem = problem
+        self.S, self.A = problem.num_states, problem.num_actions
+        # Visit counts cost ~15% of a step: kept only when something reads them.
+        self.counts = config.exploration == "ucb" or isinstance(config.alpha, schedules.Polynomial)
 
-def gather_sa(table, row, action):
-    return table[row, action]
+    # --- what the engine asks -------------------------------------------------------------
+    @property
+    def rows(self) -> int:
+        """Rows of the tables: one per state (per step and state for per-step tables)."""
+        return self.S
+
+    def time_limit(self, env_limit: int | None) -> int | None:
+        """The episode length the engine truncates at (the env's, unless the learner needs one)."""
+        return env_limit
+
+    @property
+    def static_key(self) -> tuple:
+        """What the compiled code depends on besides array shapes and the values of ``hyper()``."""
+        c = self.config
+        key = (type(self), c.exploration, type(c.alpha), type(c.epsilon), type(c.temperature), self.counts,
+               self.rows, self.extra_uniforms)
+        return key if self.values_in_hyper else (*key, c)
+
+    def hyper(self) -> dict[str, Any]:
+        c, total = self.config, self._total()
+        return {
+            "alpha": c.alpha.params(total),
+            "gamma": f32(c.gamma),
+            "epsilon": c.epsilon.params(total),
+            "temperature": c.temperature.params(total),
+            "c": f32(c.c),
+            "q_init": f32(c.q_init),
+        }
+
+    def _total(self) -> float:
+        p = self.problem
+        return float(p.budget_steps or p.budget_episodes)
+
+    def init(self, hyper) -> LearnerState:
+        return LearnerState(self.init_tables(hyper), self.init_carry())
+
+    def init_tables(self, hyper) -> dict:
+        shape = (self.rows, self.A)
+        tables = {"q": jnp.full(shape, hyper["q_init"], jnp.float32)}
+        if self.counts:
+            tables["n"] = jnp.zeros(shape, jnp.int32)
+        return tables
+
+    def init_carry(self) -> Any:
+        return ()
+
+    def row(self, s, t):
+        return s
+
+    def acting_values(self, tables, row):
+        return tables["q"][row]
+
+    def policy(self, state: LearnerState, row, mask, hyper, clock: Clock):
+        q_row = self.acting_values(state.tables, row)
+        c = self.config
+        if c.exploration == "epsilon-greedy":
+            return ex.epsilon_greedy_probs(q_row, mask, c.epsilon.at(hyper["epsilon"], clock.time))
+        if c.exploration == "softmax":
+            return ex.softmax_probs(q_row, mask, c.temperature.at(hyper["temperature"], clock.time))
+        return ex.ucb_probs(q_row, mask, state.tables["n"][row], hyper["c"])
+
+    def choose(self, state: LearnerState, probs, u):
+        return ex.sample_from_probs(probs, u)
+
+    def update(self, state: LearnerState, step: Step, hyper, clock: Clock, draws: Draws) -> LearnerState:
+        raise NotImplementedError
+
+    def q_values(self, tables: dict[str, np.ndarray]) -> np.ndarray:
+        """``run.q`` from the (seeds, rows, A) tables: (seeds, S, A)."""
+        q = np.asarray(tables["q"], np.float64)
+        return q.reshape(q.shape[0], self.S, self.A)
+
+    # --- helpers for updates ----------------------------------------------------------------
+    def count_visit(self, tables: dict, step: Step, name: str = "n", where=True) -> tuple[dict, Any]:
+        """Add this visit of (s, a) to the counts ``name``; return the tables and n(s, a) after it
+        (1 when counts are not kept, so a constant or scheduled α ignores it)."""
+        if not self.counts:
+            return tables, jnp.int32(1)
+        n = tables[name].at[step.row, step.action].add(jnp.asarray(where).astype(jnp.int32))
+        return {**tables, name: n}, n[step.row, step.action]
+
+    def step_size(self, hyper, n_after, clock: Clock):
+        """α for this update: per-visit 1/n^ω, or a schedule of time."""
+        alpha = self.config.alpha
+        if isinstance(alpha, schedules.Polynomial):
+            return alpha.at(hyper["alpha"], n_after)
+        return alpha.at(hyper["alpha"], clock.time)
+
+    @staticmethod
+    def td_update(table, step: Step, alpha, target):
+        """table[s, a] += α · (target − table[s, a])."""
+        td_error = target - table[step.row, step.action]
+        return table.at[step.row, step.action].add(alpha * td_error)

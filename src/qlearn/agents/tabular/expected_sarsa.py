@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from qlearn.agents.tabular.base import Batch, TabularConfig, gather_rows, gather_sa, scatter_add
+from qlearn.agents.tabular.base import LearnerState, TabularConfig, TabularLearner
 from qlearn.core.td import expected_sarsa_target
 
 
@@ -17,12 +17,14 @@ class ExpectedSarsaConfig(TabularConfig):
     """Expected Sarsa's hyperparameters: the shared tabular ones."""
 
 
-def acting_values(tables, rows):
-    return gather_rows(tables["q"], rows)
+class ExpectedSarsa(TabularLearner):
+    config_cls = ExpectedSarsaConfig
+    values_in_hyper = True
 
-
-def update(tables, b: Batch, alpha):
-    q = tables["q"]
-    target = expected_sarsa_target(b.reward, b.discount, gather_rows(q, b.next_row), b.next_probs)
-    td_error = target - gather_sa(q, b.row, b.action)
-    return {**tables, "q": scatter_add(q, b.row, b.action, b.active * alpha * td_error)}
+    def update(self, state, step, hyper, clock, draws):
+        next_probs = self.policy(state, step.next_row, step.next_mask, hyper, clock)
+        tables, n_after = self.count_visit(state.tables, step)
+        q = tables["q"]
+        target = expected_sarsa_target(step.reward, step.discount, q[step.next_row], next_probs)
+        q = self.td_update(q, step, self.step_size(hyper, n_after, clock), target)
+        return LearnerState({**tables, "q": q}, state.carry)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from qlearn.agents.tabular.base import Batch, TabularConfig, gather_rows, gather_sa, scatter_add
+from qlearn.agents.tabular.base import LearnerState, TabularConfig, TabularLearner
 from qlearn.core.td import q_learning_target
 
 
@@ -17,12 +17,13 @@ class QLearningConfig(TabularConfig):
     """Q-learning's hyperparameters: the shared tabular ones."""
 
 
-def acting_values(tables, rows):
-    return gather_rows(tables["q"], rows)
+class QLearning(TabularLearner):
+    config_cls = QLearningConfig
+    values_in_hyper = True
 
-
-def update(tables, b: Batch, alpha):
-    q = tables["q"]
-    target = q_learning_target(b.reward, b.discount, gather_rows(q, b.next_row), b.next_mask)
-    td_error = target - gather_sa(q, b.row, b.action)
-    return {**tables, "q": scatter_add(q, b.row, b.action, b.active * alpha * td_error)}
+    def update(self, state, step, hyper, clock, draws):
+        tables, n_after = self.count_visit(state.tables, step)
+        q = tables["q"]
+        target = q_learning_target(step.reward, step.discount, q[step.next_row], step.next_mask)
+        q = self.td_update(q, step, self.step_size(hyper, n_after, clock), target)
+        return LearnerState({**tables, "q": q}, state.carry)
