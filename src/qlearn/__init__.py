@@ -9,37 +9,10 @@
 
 from __future__ import annotations
 
-import os as _os
-import sys as _sys
-
-
-def _configure_host_devices() -> None:
-    """One XLA CPU device per core (up to 8), so independent seeds of a tabular run train in
-    parallel. Deep runs switch this back on first use (``qlearn.backend``).
-
-    Only possible before JAX is first imported; set QLEARN_HOST_DEVICES=N to choose the count
-    yourself (for tabular and deep runs alike), or put ``--xla_force_host_platform_device_count``
-    in XLA_FLAGS.
-    """
-    flags = _os.environ.get("XLA_FLAGS", "")
-    wanted = _os.environ.get("QLEARN_HOST_DEVICES")
-    if "jax" in _sys.modules or "xla_force_host_platform_device_count" in flags:
-        return
-    if wanted:
-        count = int(wanted) if wanted.isdigit() else 1
-    else:
-        count = min(_os.cpu_count() or 1, 8)
-        _os.environ["_QLEARN_SET_HOST_DEVICES"] = "1"  # qlearn's choice: deep runs may undo it
-    if count > 1:
-        _os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
-
-
-_configure_host_devices()
-
-from qlearn.core import schedules  # noqa: E402
-from qlearn.envs.tabular import TabularMDP  # noqa: E402
-from qlearn.errors import QLearnError  # noqa: E402
-from qlearn.train.api import evaluate, load, train  # noqa: E402
+from qlearn.core import schedules
+from qlearn.envs.tabular import TabularMDP
+from qlearn.errors import QLearnError
+from qlearn.train.api import evaluate, load, train
 
 __version__ = "0.1.0"
 
@@ -72,6 +45,15 @@ def from_gymnasium(env):
     return _from_gymnasium(env)
 
 
+def use_layout(devices: int | None = None, threads: int | None = None) -> bool:
+    """Choose JAX's CPU layout yourself, before anything starts JAX's backend (``qlearn.backend``):
+    ``devices`` XLA CPU devices and a ``threads``-thread pool. Importing qlearn changes nothing;
+    without this call ``qlearn.train`` picks a layout for its first run."""
+    from qlearn.backend import use_layout as _use_layout
+
+    return _use_layout(devices, threads)
+
+
 def __getattr__(name: str):
     if name == "envs":
         import qlearn.envs as envs
@@ -92,4 +74,5 @@ __all__ = [
     "schedules",
     "solve",
     "train",
+    "use_layout",
 ]

@@ -1,21 +1,26 @@
-"""How qlearn lays out JAX's CPU backend; decided once per process, before the backend starts.
+"""How qlearn lays out JAX's CPU backend: an explicit call, made before the backend starts.
 
-Two workloads want opposite layouts on a CPU:
+Importing qlearn changes nothing: not ``XLA_FLAGS``, not ``PJRT_NPROC``, not JAX's config. A
+user's own JAX program (or a Ray worker) that imports qlearn keeps the device layout it has.
+The layout is chosen by :func:`use_layout`, which ``qlearn.train``, ``qlearn.load`` and the CLI
+call for the user just before a run, through the algorithm's family (``Family.prepare``):
 
-- Runs of many seeds put them on one XLA CPU device per core (``shard_map``), so the seeds use
-  every core. ``import qlearn`` asks for that layout (``qlearn._configure_host_devices``).
-- A one-seed deep run is a chain of small matmuls inside one ``while`` loop. XLA's CPU runtime
-  spreads the ops of such a loop over its thread pool, whose size is the larger of the device
-  count and the core count, and on small networks the hand-offs between threads cost more than
-  they save: one DQN gradient step on a [256, 256] MLP at batch 64 takes about twice as long
-  with a two-thread pool as with one (docs/design.md). So a one-seed deep run (or one whose
-  seeds do not divide over the cores) asks for one device and a one-thread pool
-  (``PJRT_NPROC=1``), if the backend has not started.
+- **tabular** (:func:`prepare_for_tabular`): one XLA CPU device per core (up to 8), so the seeds
+  of a run train in parallel (``shard_map`` over the devices);
+- **deep** (:func:`prepare_for_deep`): a one-seed run (or one whose seeds do not divide over the
+  cores) gets one device and a one-thread pool (``PJRT_NPROC=1``). It is a chain of small
+  matmuls inside one ``while`` loop; XLA's CPU runtime spreads the ops of such a loop over its
+  thread pool, whose size is the larger of the device count and the core count, and on small
+  networks the hand-offs cost more than they save (one DQN gradient step on a [256, 256] MLP at
+  batch 64 takes about twice as long with a two-thread pool; docs/design.md). A run whose seeds
+  divide over the cores gets one device per core instead.
 
-Both are only defaults: ``QLEARN_HOST_DEVICES=N`` fixes the device count for every run, and a
-``PJRT_NPROC`` or ``NPROC`` set in the environment fixes the pool. Once the backend runs (any
-JAX computation starts it; so does importing gymnax), nothing here changes it. The layout never
-changes a one-seed run's numbers; seeds split over more devices differ in the last bits.
+Each call does nothing when the backend has already started (any JAX computation starts it; so
+does importing gymnax) or when the user chose: ``QLEARN_HOST_DEVICES=N``, a
+``--xla_force_host_platform_device_count`` in ``XLA_FLAGS``, ``jax_num_cpu_devices`` set in
+JAX's config, or ``PJRT_NPROC`` / ``NPROC`` for the pool. So the first run of a process decides;
+call ``use_layout(devices=..., threads=...)`` yourself, first, to decide for it. The layout
+never changes a one-seed run's numbers; seeds split over more devices differ in the last bits.
 """
 
 from __future__ import annotations
@@ -53,28 +58,76 @@ def seed_devices(num_seeds: int) -> list:
     return devices[: _shards(num_seeds, len(devices))]
 
 
-def prepare_for_deep(seeds: int = 1) -> bool:
-    """Ask for the deep-run layout if the backend has not started; True if anything changed.
+def _cores() -> int:
+    return min(os.cpu_count() or 1, 8)
 
-    A run of several seeds that divide over the cores keeps one device per core: its seeds are
+
+def _devices_chosen_by_user() -> bool:
+    import jax
+
+    return bool(
+        os.environ.get("QLEARN_HOST_DEVICES")
+        or "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+        or jax.config.jax_num_cpu_devices != -1
+    )
+
+
+def use_layout(devices: int | None = None, threads: int | None = None) -> bool:
+    """Set the CPU layout before JAX's backend starts: ``devices`` XLA CPU devices and a
+    ``threads``-thread pool (None leaves either as it is). Returns True if anything was set;
+    False once the backend runs, when nothing can change any more."""
+    if backend_started():
+        return False
+    import jax
+
+    changed = False
+    if devices is not None:
+        jax.config.update("jax_num_cpu_devices", int(devices))
+        changed = True
+    if threads is not None:
+        os.environ["PJRT_NPROC"] = str(int(threads))
+        changed = True
+    return changed
+
+
+def _user_devices() -> int | None:
+    wanted = os.environ.get("QLEARN_HOST_DEVICES")
+    if wanted is None:
+        return None
+    return int(wanted) if wanted.isdigit() and int(wanted) > 0 else 1
+
+
+def prepare_for_tabular(seeds: int = 1) -> bool:
+    """The tabular layout (one device per core), unless the backend runs or the user chose."""
+    if backend_started():
+        return False
+    user = _user_devices()
+    if user is not None:
+        return use_layout(devices=user)
+    if _devices_chosen_by_user():
+        return False
+    return use_layout(devices=_cores()) if _cores() > 1 else False
+
+
+def prepare_for_deep(seeds: int = 1) -> bool:
+    """The deep layout, unless the backend runs or the user chose; True if anything changed.
+
+    A run of several seeds that divide over the cores gets one device per core: its seeds are
     split over the devices (``shard_map``), each device running its share, which beats one
     device with a one-thread pool (4 DQN seeds on 2 cores: 2.7–3.0 s against 4.2–4.4 s per
     10k-step chunk). Everything else gets one device and a one-thread pool."""
     if backend_started():
         return False
-    ours = os.environ.get("_QLEARN_SET_HOST_DEVICES") and not os.environ.get("QLEARN_HOST_DEVICES")
-    if ours and _shards(seeds, min(os.cpu_count() or 1, 8)) > 1:
-        return False
-    import jax
-
-    changed = False
-    if "PJRT_NPROC" not in os.environ and "NPROC" not in os.environ:
-        os.environ["PJRT_NPROC"] = "1"
-        changed = True
-    if ours:
-        jax.config.update("jax_num_cpu_devices", 1)
-        changed = True
-    return changed
+    user, chosen = _user_devices(), _devices_chosen_by_user()
+    if user is not None:
+        devices = user
+    elif chosen:
+        devices = None  # the user's XLA_FLAGS or JAX config decide
+    else:
+        devices = _cores() if _shards(seeds, _cores()) > 1 else 1
+    split = user is None and not chosen and devices > 1  # seeds over the cores: the default pool
+    pool_free = "PJRT_NPROC" not in os.environ and "NPROC" not in os.environ
+    return use_layout(devices=devices, threads=1 if pool_free and not split else None)
 
 
 def enable_compile_cache(directory: str | None = None) -> str | None:

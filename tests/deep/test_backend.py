@@ -29,7 +29,7 @@ print(json.dumps({"devices": len(jax.devices()), "nproc": os.environ.get("PJRT_N
 
 
 def _probe(**env_overrides: str) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "QLEARN_HOST_DEVICES", "PJRT_NPROC", "NPROC", "_QLEARN_SET_HOST_DEVICES")}
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "QLEARN_HOST_DEVICES", "PJRT_NPROC", "NPROC")}
     env.update(env_overrides)
     out = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -54,12 +54,24 @@ def test_user_choices_are_kept_and_the_layout_does_not_change_results(default_la
     assert mine["params"] == default_layout["params"]
 
 
-def test_tabular_import_keeps_one_device_per_core():
-    code = "import qlearn, jax; print(len(jax.devices()))"
-    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "QLEARN_HOST_DEVICES", "_QLEARN_SET_HOST_DEVICES")}
+def test_import_changes_nothing_and_a_tabular_run_uses_one_device_per_core():
+    code = ("import os, qlearn, jax; import qlearn as ql; "
+            "before = (os.environ.get('XLA_FLAGS'), os.environ.get('PJRT_NPROC'), jax.config.jax_num_cpu_devices); "
+            "ql.train('gridworld', episodes=5, seeds=4); print(before, len(jax.devices()))")
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "QLEARN_HOST_DEVICES", "PJRT_NPROC", "NPROC")}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert int(out.stdout.strip()) == min(os.cpu_count() or 1, 8)
+    assert out.stdout.strip() == f"(None, None, -1) {min(os.cpu_count() or 1, 8)}"
+
+
+def test_a_users_jax_program_keeps_its_layout():
+    # the backend started before the first run: qlearn changes nothing, and still trains
+    code = ("import jax, jax.numpy as jnp; jnp.ones(2).block_until_ready(); import qlearn as ql; "
+            "run = ql.train('gridworld', episodes=5, seeds=4); print(len(jax.devices()), run.q.shape)")
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "QLEARN_HOST_DEVICES", "PJRT_NPROC", "NPROC")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "1 (4, 16, 4)"
 
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs two cores")

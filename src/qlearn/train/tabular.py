@@ -36,7 +36,7 @@ import numpy as np
 
 from qlearn.agents.registry import get_algo
 from qlearn.agents.tabular.base import Clock, Draws, LearnerState, Problem, Step, TabularLearner, make_config
-from qlearn.backend import seed_devices as _seed_devices
+from qlearn.backend import prepare_for_tabular, seed_devices as _seed_devices
 from qlearn.core import rng
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
@@ -292,6 +292,7 @@ class TabularTrainer:
         max_steps: int | None = None,
         **hyperparameters: Any,
     ):
+        prepare_for_tabular(seeds if isinstance(seeds, int) else 1)  # before anything starts the backend
         entry = get_algo(algo)
         if not (isinstance(entry.learner, type) and issubclass(entry.learner, TabularLearner)):
             raise QLearnError(f"algorithm '{algo}' is not tabular; use qlearn.train for it.")

@@ -19,6 +19,7 @@ TABULAR = register_family(Family(
     default_seeds=16,
     default_env="gridworld",
     finite_env=True,
+    prepare="qlearn.backend:prepare_for_tabular",
 ))
 
 
