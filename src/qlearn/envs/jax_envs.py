@@ -1,4 +1,5 @@
-"""JAX environments by name: gymnax's classic control and MinAtar games, for the jitted driver.
+"""JAX environments by name: gymnax's classic control and MinAtar games, for the jitted driver,
+and ``"chain-jax"``, a tiny chain with an exact Q* (``qlearn.envs.jax_chain``).
 
 ``make_jax_env("CartPole-v1")`` returns ``(env, params)`` in gymnax 1.0's protocol:
 ``reset(key, params) -> (obs, state)`` and ``step(key, state, action, params) -> (obs, state,
@@ -22,6 +23,7 @@ JAX_ENV_NAMES = (
     "Breakout-MinAtar",
     "Freeway-MinAtar",
     "SpaceInvaders-MinAtar",
+    "chain-jax",
 )
 
 
@@ -33,6 +35,13 @@ def make_jax_env(name: str, **env_kwargs: Any) -> tuple[Any, Any]:
     """The gymnax env and its default params for a supported name (discrete actions only)."""
     if name not in JAX_ENV_NAMES:
         raise unknown_name("JAX env", name, JAX_ENV_NAMES)
+    if name == "chain-jax":
+        from qlearn.envs.jax_chain import make_chain
+
+        try:
+            return make_chain(**env_kwargs)
+        except TypeError as e:
+            raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
     import gymnax
 
     try:
