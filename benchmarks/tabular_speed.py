@@ -8,7 +8,10 @@ Compares, in one run and on the same MDP and update (ε-greedy with random tie-b
 - ``gymnasium-loop``: the plain NumPy + Gymnasium loop of the Gymnasium Q-learning tutorial;
 - ``numba``: a hand-written numba kernel of the same update over the same sparse successor
   table — single run, and 256 seeds in parallel over all cores (``prange``);
-- ``qlearn``: ``qlearn.train`` (the jitted engine), single run and 256 seeds.
+- ``qlearn``: the jitted engine, single run and 256 seeds, timed per chunk (the kernel rate);
+- ``qlearn end-to-end``: ``qlearn.train(...)`` timed from call to returned Run, as a user in a
+  notebook or a sweep calls it: a fresh trainer every call, the compiled program reused from the
+  first call (other α each call, so nothing is cached but the program).
 
 Each figure is the median of ``--repeats`` timed runs after a warm-up (compilation excluded;
 the qlearn compile time is reported separately). The machine is shared and noisy: compare the
@@ -28,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-import qlearn as ql  # first: lets qlearn give XLA one CPU device per core
+import qlearn as ql
 import jax
 from qlearn.train.tabular import TabularTrainer
 
@@ -191,11 +194,30 @@ def main(argv=None) -> int:
     rates, compile_s = qlearn_rate(args.seeds, args.seed_steps)
     report(f"qlearn ({args.seeds} seeds)", rates, compile_and_first_chunk_s=compile_s)
 
+    def end_to_end(seeds: int, steps: int) -> list[float]:
+        alphas = iter(np.linspace(0.05, 0.15, args.repeats + 1))
+
+        def once():
+            t = time.perf_counter()
+            run = ql.train(env, algo="q-learning", steps=steps, seeds=seeds, alpha=float(next(alphas)),
+                           gamma=GAMMA, epsilon=EPSILON)
+            elapsed = time.perf_counter() - t
+            assert run.steps == steps
+            return seeds * steps / elapsed
+
+        once()  # compiles (the chunk program of this shape may already exist from above)
+        return timed(once, args.repeats)
+
+    report("qlearn end-to-end (1 run)", end_to_end(1, args.steps))
+    report(f"qlearn end-to-end ({args.seeds} seeds)", end_to_end(args.seeds, args.seed_steps))
+
     med = {k: v["median_steps_per_s"] for k, v in results.items()}
     numba_many_key = next(k for k in med if k.startswith("numba (") and "seeds" in k)
     ratios = {
         "qlearn_single_vs_numba_single": med["qlearn (1 run)"] / med["numba (1 run)"],
         "qlearn_many_vs_numba_parallel": med[f"qlearn ({args.seeds} seeds)"] / med[numba_many_key],
+        "end_to_end_single_vs_numba_single": med["qlearn end-to-end (1 run)"] / med["numba (1 run)"],
+        "end_to_end_many_vs_numba_parallel": med[f"qlearn end-to-end ({args.seeds} seeds)"] / med[numba_many_key],
         "qlearn_single_vs_gymnasium_loop": med["qlearn (1 run)"] / med["gymnasium-loop (1 run)"],
         "qlearn_many_vs_gymnasium_loop": med[f"qlearn ({args.seeds} seeds)"] / med["gymnasium-loop (1 run)"],
     }

@@ -42,7 +42,9 @@ from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, unflatten_tree
 
-DEFAULT_CHUNK = 10_000
+DEFAULT_CHUNK = 10_000  # steps per seed and chunk, at least
+CHUNK_SEED_STEPS = 1 << 20  # ... and about this many steps of all seeds together: a chunk costs
+# ~0.25 ms of host work, so a one-seed run in 10k-step chunks spent a quarter of its time there
 MAX_CHUNK_ELEMENTS = 1 << 24
 MAX_STEPS = 2**31 - 1  # per-seed step counters are int32
 FORMAT_VERSION = 2  # 1: tables and Sarsa's pending action in the engine state (read too)
@@ -310,7 +312,10 @@ class TabularTrainer:
             raise QLearnError(f"seed must be an integer in [0, 2^31), got {seed!r}.")
         self.seed = int(seed)
         self.record = bool(record_transitions)
-        chunk = _positive_int("chunk_size", chunk_size) if chunk_size is not None else DEFAULT_CHUNK
+        if chunk_size is not None:
+            chunk = _positive_int("chunk_size", chunk_size)
+        else:
+            chunk = max(DEFAULT_CHUNK, CHUNK_SEED_STEPS // self.seeds)
         # Not cut to a smaller steps budget: the chunk length is part of the compiled program
         # (its episode slots and recorded steps), and a short run simply stops early in it.
         # The chunk's output buffers are (seeds, chunk): keep them under ~16M entries each.
