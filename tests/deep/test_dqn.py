@@ -127,8 +127,19 @@ def test_all_options_together():
         **{**TINY, "loss": "mse"},
     )
     assert run.metrics[-1]["loss"] is not None and np.isfinite(run.metrics[-1]["loss"])
-    q = run.q_values(np.zeros((2, 4)))
-    assert q.shape == (2, 2) and np.all((q >= 0) & (q <= 50))
+    obs = np.array([[0.0, 0.0, 0.0, 0.0], [0.1, -0.5, 0.05, 0.3]], np.float32)
+    q = run.q_values(obs)
+    # C51's Q is the mean of each action's distribution over the 11 atoms on [0, 50]
+    # (NumPy from the raw logits; a bound such as 0 <= q <= 50 would hold by construction)
+    from qlearn.agents.deep.dqn import make_network
+    from qlearn.train.deep import make_config
+
+    logits = np.asarray(make_network(make_config("dqn", run.config), run.env_info).apply(
+        jax.tree.map(lambda x: x[0], run.params), obs), np.float64)
+    assert logits.shape == (2, 2, 11)
+    probs = np.exp(logits - logits.max(-1, keepdims=True))
+    probs /= probs.sum(-1, keepdims=True)
+    np.testing.assert_allclose(q, probs @ np.linspace(0.0, 50.0, 11), rtol=1e-5)
 
 
 def test_divergence_stops_with_the_step():

@@ -79,14 +79,26 @@ def test_categorical_projection_by_hand():
     np.testing.assert_allclose(proj(support, 0.0, 1.0, probs), probs, atol=1e-6)
 
 
-def test_categorical_projection_conserves_mass_batched():
+def test_categorical_projection_two_atoms_by_hand():
+    support = jnp.array([0.0, 1.0])
+    # r + γz = [0.3, 0.8]: 0.3 gives 0.7 to atom 0 and 0.3 to atom 1, 0.8 gives 0.2 and 0.8
+    out = losses.categorical_projection(support, 0.3, 0.5, jnp.array([0.25, 0.75]))
+    np.testing.assert_allclose(out, [0.25 * 0.7 + 0.75 * 0.2, 0.25 * 0.3 + 0.75 * 0.8], rtol=1e-6)
+    # a shifted atom below v_min is clipped onto it: r + γz = [-0.4, 0.1]
+    out = losses.categorical_projection(support, -0.4, 0.5, jnp.array([0.5, 0.5]))
+    np.testing.assert_allclose(out, [0.5 + 0.5 * 0.9, 0.5 * 0.1], rtol=1e-6)
+
+
+def test_categorical_projection_conserves_mass_and_mean_batched():
+    """Inside [v_min, v_max] the projection keeps the total mass and the mean: E = r + γ·E[Z]
+    (the two neighbours share an atom's mass in proportion to closeness)."""
     support = jnp.linspace(-10, 10, 51)
     key = jax.random.PRNGKey(0)
     probs = jax.nn.softmax(jax.random.normal(key, (8, 51)))
-    r = jax.random.normal(key, (8,)) * 5
+    r = jax.random.uniform(key, (8,), minval=-0.05, maxval=0.05)  # r + 0.99·z stays inside [-10, 10]
     out = jax.vmap(losses.categorical_projection, (None, 0, None, 0))(support, r, 0.99, probs)
     np.testing.assert_allclose(out.sum(-1), 1.0, rtol=1e-5)
-    np.testing.assert_array_less(-1e-7, out)
+    np.testing.assert_allclose(out @ support, r + 0.99 * (probs @ support), atol=1e-4)
 
 
 def test_importance_weights_by_hand():
