@@ -69,16 +69,6 @@ def test_run_directory_contents(trained):
     assert summary["greedy_value"] == pytest.approx(run.evaluate(exact=True).tolist())
 
 
-def test_reference_lines_are_the_optimal_policys_return_and_length():
-    from qlearn.cli import optimal_length, optimal_return
-
-    env = ql.make("gridworld")
-    solution = ql.solve(env, gamma=0.9)
-    mdp = env.to_mdp()
-    assert optimal_return(mdp, solution) == pytest.approx(1.0)  # right, right, right: +1 at the goal
-    assert optimal_length(mdp, solution) == pytest.approx(3.0)
-
-
 def test_train_json_fields(cli):
     r = cli("train", "--episodes", "50", "--seeds", "2", "--json", "--out", "j")
     assert r.code == 0

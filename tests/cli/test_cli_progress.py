@@ -1,6 +1,6 @@
 """The progress line: what it shows between chunks, and that it stays off stdout."""
 
-from qlearn.cli import Progress, _si
+from qlearn.cli.progress import Progress, _si
 
 
 def test_si_numbers_fit_a_narrow_terminal():

@@ -21,13 +21,13 @@ BUDGET = ("--steps", "30000", "--seeds", "2", "--seed", "7", "--epsilon", "linea
 
 def interrupt_after_chunk(monkeypatch, chunk: int) -> None:
     """Deliver a real SIGINT to this process right after ``chunk`` (as a user's Ctrl-C would)."""
-    from qlearn import cli
+    from qlearn.cli.progress import Progress
 
     def update(self, trainer, record):
         if record["chunk"] == chunk:
             os.kill(os.getpid(), signal.SIGINT)
 
-    monkeypatch.setattr(cli.Progress, "update", update)
+    monkeypatch.setattr(Progress, "update", update)
 
 
 def test_interrupt_then_resume_is_bit_identical(cli, monkeypatch):
