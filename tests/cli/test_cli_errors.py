@@ -95,6 +95,9 @@ def test_disk_full_at_a_checkpoint_keeps_the_previous_one(cli, monkeypatch):
         real_savez(file, **arrays)
 
     monkeypatch.setattr(np, "savez", savez)
+    from qlearn.train import tabular
+
+    monkeypatch.setattr(tabular, "CHUNK_SEED_STEPS", 0)  # 10,000-step chunks: three of them
     r = cli("train", "--steps", "30000", "--seeds", "1", "--quiet", "--no-plots", "--checkpoint-every", "0",
             "--out", "ck")
     assert_one_sentence(r, "cannot write checkpoint", "No space left on device")

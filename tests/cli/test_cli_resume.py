@@ -11,12 +11,22 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import qlearn as ql
 from qlearn.io.checkpoint import load_checkpoint
 
-# 3 chunks of 10,000 steps (the trainer's chunk size) for each of 2 seeds.
+# 3 chunks of 10,000 steps for each of 2 seeds (chunks of the minimum length, see the fixture).
 BUDGET = ("--steps", "30000", "--seeds", "2", "--seed", "7", "--epsilon", "linear:1,0.05,0.5", "--quiet", "--no-plots")
+
+
+@pytest.fixture(autouse=True)
+def _short_chunks(monkeypatch):
+    """Chunks of 10,000 steps per seed (the minimum) instead of ~1M seed-steps, so that small
+    runs have several chunk boundaries to interrupt at."""
+    from qlearn.train import tabular
+
+    monkeypatch.setattr(tabular, "CHUNK_SEED_STEPS", 0)
 
 
 def interrupt_after_chunk(monkeypatch, chunk: int) -> None:
