@@ -178,3 +178,22 @@ def test_tables_built_inside_jit_do_not_leak_tracers():
     obs, state = jax.jit(env.reset)(jax.random.key(0))
     obs2, *_ = env.step(jax.random.key(1), state, 1)  # eager use afterwards must still work
     assert int(obs) == 0 and 0 <= int(obs2) < 16
+
+
+def test_jax_env_names_are_made_lazily_and_listed():
+    import subprocess
+    import sys
+
+    # make() imports nothing heavy: JAX's backend (which importing gymnax starts) stays down, so
+    # the run that follows can still choose its CPU layout
+    code = ("import qlearn as ql; from qlearn.backend import backend_started; e = ql.make('CartPole-v1'); "
+            "print(e.spec, backend_started())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "{'name': 'CartPole-v1', 'kwargs': {}} False"
+    from qlearn.envs.registry import list_envs
+
+    kinds = {e.name: e.kind for e in list_envs()}
+    assert kinds["CartPole-v1"] == kinds["Breakout-MinAtar"] == "jax" and kinds["gridworld"] == "finite"
+    env = make("chain-jax")
+    assert int(env.env.action_space(env.params).n) == 2

@@ -1,7 +1,10 @@
 """JAX environments by name: gymnax's classic control and MinAtar games, for the jitted driver,
 and ``"chain-jax"``, a tiny chain with an exact Q* (``qlearn.envs.jax_chain``).
 
-``make_jax_env("CartPole-v1")`` returns ``(env, params)`` in gymnax 1.0's protocol:
+``qlearn.make("CartPole-v1")`` returns a :class:`JaxEnv` (built lazily: importing gymnax starts
+JAX's backend, so nothing is imported until the env is used, after a run has chosen its CPU
+layout); ``qlearn list`` lists these names. ``make_jax_env("CartPole-v1")`` returns
+``(env, params)`` in gymnax 1.0's protocol:
 ``reset(key, params) -> (obs, state)`` and ``step(key, state, action, params) -> (obs, state,
 reward, terminated, truncated, info)``, with autoreset and the true final observation in
 ``info["final_observation"]``.
@@ -25,6 +28,60 @@ JAX_ENV_NAMES = (
     "SpaceInvaders-MinAtar",
     "chain-jax",
 )
+
+
+DESCRIPTIONS = {
+    "CartPole-v1": "gymnax CartPole-v1 (Barto et al. 1983), 500-step limit; deep agents, jitted.",
+    "Acrobot-v1": "gymnax Acrobot-v1 (Sutton 1996), 500-step limit; deep agents, jitted.",
+    "MountainCar-v0": "gymnax MountainCar-v0 (Moore 1990), 200-step limit; deep agents, jitted.",
+    "Asterix-MinAtar": "gymnax MinAtar Asterix (Young & Tian 2019), 10x10x4 frames; deep agents, jitted.",
+    "Breakout-MinAtar": "gymnax MinAtar Breakout (Young & Tian 2019), 10x10x4 frames; deep agents, jitted.",
+    "Freeway-MinAtar": "gymnax MinAtar Freeway (Young & Tian 2019), 10x10x7 frames; deep agents, jitted.",
+    "SpaceInvaders-MinAtar": "gymnax MinAtar Space Invaders (Young & Tian 2019), 10x10x6 frames; deep agents, jitted.",
+    "chain-jax": "a 5-state JAX chain with one-hot observations and an exact Q* (to_mdp()); deep tests.",
+}
+
+
+class JaxEnv:
+    """A JAX environment by name, for the deep agents' jitted driver (``qlearn.make(name)``).
+
+    ``env`` / ``params`` are the gymnax-protocol env and its parameters, built on first use;
+    ``spec`` rebuilds it with ``qlearn.make``."""
+
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        if name not in JAX_ENV_NAMES:
+            raise unknown_name("JAX env", name, JAX_ENV_NAMES)
+        self.name = name
+        self.kwargs = dict(kwargs)
+        self._built: tuple[Any, Any] | None = None
+
+    def _build(self) -> tuple[Any, Any]:
+        if self._built is None:
+            self._built = make_jax_env(self.name, **self.kwargs)
+        return self._built
+
+    @property
+    def env(self) -> Any:
+        return self._build()[0]
+
+    @property
+    def params(self) -> Any:
+        return self._build()[1]
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        return {"name": self.name, "kwargs": dict(self.kwargs)}
+
+    def __repr__(self) -> str:
+        args = "".join(f", {k}={v!r}" for k, v in self.kwargs.items())
+        return f"JaxEnv({self.name!r}{args})"
+
+
+def register_jax_envs() -> None:
+    from qlearn.envs.registry import register
+
+    for name in JAX_ENV_NAMES:
+        register(name, lambda _name=name, **kw: JaxEnv(_name, **kw), DESCRIPTIONS[name], kind="jax")
 
 
 def is_jax_env_name(name: Any) -> bool:

@@ -33,6 +33,11 @@ def _load_builtins() -> None:
     # Importing the modules runs their register() calls.
     from qlearn.envs import builtin  # noqa: F401
 
+    if not any(e.kind == "jax" for e in _REGISTRY.values()):
+        from qlearn.envs.jax_envs import register_jax_envs
+
+        register_jax_envs()
+
 
 def list_envs() -> list[EnvEntry]:
     _load_builtins()

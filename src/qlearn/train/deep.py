@@ -289,6 +289,10 @@ def resolve_env(env: Any) -> EnvHandle:
             return EnvHandle("gymnasium", env, gym_env_info(make_single(gym_id, None)))
         jenv, params = jax_envs.make_jax_env(env)
         return EnvHandle("jax", env, jax_envs.env_info(jenv, params), jenv, params)
+    if isinstance(env, jax_envs.JaxEnv):
+        # a name rebuilds it when it has no arguments; otherwise it is an object (env= on load)
+        return EnvHandle("jax", None if env.kwargs else env.name, jax_envs.env_info(env.env, env.params),
+                         env.env, env.params)
     try:
         import gymnasium
     except ImportError:  # pragma: no cover
@@ -298,7 +302,7 @@ def resolve_env(env: Any) -> EnvHandle:
 
         return EnvHandle("gymnasium", None, gym_env_info(env), gym_env=env)
     raise QLearnError(
-        "env must be a JAX env name such as 'CartPole-v1', 'gymnasium:ID' or a gymnasium.Env, "
+        "env must be a JAX env name such as 'CartPole-v1' (or qlearn.make of one), 'gymnasium:ID' or a gymnasium.Env, "
         f"got {type(env).__name__}."
     )
 
