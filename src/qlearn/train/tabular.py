@@ -1,6 +1,8 @@
-"""The jitted tabular engine: every tabular learner, any TabularMDP, many seeds in one program.
+"""The tabular trainer: every tabular learner, any TabularMDP, many seeds in one program.
 
-One compiled program runs a chunk of env steps for all seeds. Inside it the seeds run one after
+The compiled chunk is ``qlearn.train.tabular_engine``; this module drives it (budgets, chunks,
+episode bookkeeping, results, checkpoints). One compiled program runs a chunk of env steps for
+all seeds. Inside it the seeds run one after
 another (``lax.map``), each as a ``while_loop`` over scalar state: on a CPU, XLA compiles the
 dynamic slices of one seed's table far better than the gathers and scatters that ``vmap`` over
 seeds produces (measured: 7M+ against under 1M steps/s). Seeds are also spread over one XLA CPU
@@ -11,11 +13,6 @@ device per core with ``shard_map``. Each seed draws from its own xoshiro128** st
 - seed k of a K-seed run is the same run as seed k of any other number of seeds;
 - a run checkpointed between chunks and restored continues bit-identically.
 
-Per step and seed: act on the current state with the learner's policy (one uniform), sample the
-transition (one uniform, skipped for deterministic MDPs), update the learner, and on
-termination or truncation reset from the start distribution (one uniform, skipped for a single
-start state). Terminated transitions do not bootstrap; truncated ones (the time limit) do.
-
 The engine knows no algorithm: it runs any :class:`~qlearn.agents.tabular.base.TabularLearner`
 (the protocol is in that module) and carries its state without looking inside. The compiled
 chunk takes the learner's hyperparameters, the MDP's arrays and the budget as arguments, and is
@@ -25,22 +22,20 @@ second run with the same shapes compiles nothing.
 
 from __future__ import annotations
 
-import math
 import time as _time
-from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from qlearn.agents.registry import get_algo
-from qlearn.agents.tabular.base import Clock, Draws, LearnerState, Problem, Step, TabularLearner, make_config
+from qlearn.agents.tabular.base import Problem, TabularLearner, make_config
 from qlearn.backend import prepare_for_tabular, seed_devices as _seed_devices
-from qlearn.core import rng
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, unflatten_tree
+from qlearn.train.tabular_engine import STATE_FIELDS, ChunkStatic, EngineState, compiled_chunk, seed_streams
 
 DEFAULT_CHUNK = 10_000  # steps per seed and chunk, at least
 CHUNK_SEED_STEPS = 1 << 20  # ... and about this many steps of all seeds together: a chunk costs
@@ -48,43 +43,6 @@ CHUNK_SEED_STEPS = 1 << 20  # ... and about this many steps of all seeds togethe
 MAX_CHUNK_ELEMENTS = 1 << 24
 MAX_STEPS = 2**31 - 1  # per-seed step counters are int32
 FORMAT_VERSION = 2  # 1: tables and Sarsa's pending action in the engine state (read too)
-_PROGRAM_CACHE_SIZE = 32
-
-
-_U21 = 1.0 / (1 << 21)
-
-
-def _uniform21(bits):
-    return bits.astype(jnp.float32) * jnp.float32(_U21)
-
-
-def _box_muller(w0, w1):
-    """A standard normal from two random words."""
-    u1 = (_uniform21(w0 >> 11) + jnp.float32(_U21))  # (0, 1]
-    u2 = _uniform21(w1 >> 11)
-    return jnp.sqrt(-2.0 * jnp.log(u1)) * jnp.cos(jnp.float32(2 * math.pi) * u2)
-
-
-def _uniforms(w0, w1):
-    """Three 21-bit uniforms in [0, 1) and a fair coin (0. or 1.) from two random 32-bit words."""
-    u_act = _uniform21(w0 >> 11)
-    u_env = _uniform21(w1 >> 11)
-    u_reset = _uniform21(((w0 & 0x7FF) << 10) | ((w1 >> 1) & 0x3FF))
-    coin = (w1 & 1).astype(jnp.float32)
-    return u_act, u_env, u_reset, coin
-
-
-class EngineState(NamedTuple):
-    learner: LearnerState  # per seed: the learner's tables and carry (the engine never looks inside)
-    s: jax.Array  # (K,) current state
-    t: jax.Array  # (K,) steps into the current episode
-    ep_return: jax.Array  # (K,) undiscounted return of the current episode so far
-    ep_count: jax.Array  # (K,) completed episodes
-    steps: jax.Array  # (K,) env steps taken
-    rng: jax.Array  # (K, 4) uint32 xoshiro128** state, carried from chunk to chunk
-
-
-_STATE_FIELDS = ("s", "t", "ep_return", "ep_count", "steps", "rng")
 
 
 def resolve_env(env: Any) -> tuple[Any, TabularMDP]:
@@ -106,169 +64,6 @@ def resolve_env(env: Any) -> tuple[Any, TabularMDP]:
 
 def _positive_int(name: str, value: Any) -> int:
     return int(check_range(name, value, 1, None, integer=True))
-
-
-@dataclass(frozen=True)
-class _Static:
-    """Everything the compiled chunk's code depends on besides the values of its inputs."""
-
-    learner: tuple  # the learner's static_key
-    K: int
-    S: int
-    A: int
-    Ks: int  # width of the successor table
-    length: int  # chunk length when steps are recorded (per-step output buffers), else 0
-    episode_slots: int
-    steps_mode: bool  # budget in steps (else episodes)
-    has_limit: bool
-    stochastic: bool
-    random_start: bool
-    noisy: bool
-    full_mask: bool
-    record: bool
-    devices: int
-
-
-def _next(state_row):
-    """Advance one seed's (4,) xoshiro state by one word."""
-    w, st = rng.next_word(tuple(state_row[j] for j in range(4)))
-    return w, jnp.stack(st)
-
-
-@jax.jit
-def _seed_streams(base_seed, seed_index, init_cdf):
-    """Each seed's xoshiro128** stream, seeded from fold_in(PRNGKey(seed), k), and its first start
-    state, drawn from the stream like every later reset."""
-    base = jax.random.PRNGKey(base_seed)
-    keys = jax.vmap(lambda k: jax.random.fold_in(base, k))(seed_index)
-    state = jax.vmap(lambda k: jnp.stack(rng.seed_state(k)))(keys)
-    w0, state = jax.vmap(_next)(state)
-    s0 = jnp.searchsorted(init_cdf, _uniform21(w0 >> 11), side="right").astype(jnp.int32)
-    return state, jnp.minimum(s0, init_cdf.shape[0] - 1)
-
-
-_PROGRAMS: dict[_Static, Any] = {}
-
-
-def compiled_chunk(static: _Static, learner: TabularLearner):
-    """The jitted chunk for ``static`` (built once per process and reused by every run that shares
-    it: the learner's hyperparameter values, the MDP's arrays and the budget are arguments)."""
-    program = _PROGRAMS.get(static)
-    if program is None:
-        if len(_PROGRAMS) >= _PROGRAM_CACHE_SIZE:
-            _PROGRAMS.pop(next(iter(_PROGRAMS)))
-        program = _PROGRAMS[static] = _build_chunk(static, learner)
-    return program
-
-
-def _build_chunk(st: _Static, learner: TabularLearner):
-    S, A, Ks = st.S, st.A, st.Ks
-    length, episode_slots = st.length, st.episode_slots
-    n_extra = learner.extra_uniforms
-
-    def step(carry: EngineState, hyper, env, budget):
-        """One env step and update of one seed."""
-        rng_state = tuple(carry.rng[j] for j in range(4))
-        w0, rng_state = rng.next_word(rng_state)
-        w1, rng_state = rng.next_word(rng_state)
-        u_act, u_env, u_reset, coin = _uniforms(w0, w1)
-        lstate = carry.learner
-        clock = Clock((carry.steps if st.steps_mode else carry.ep_count).astype(jnp.float32), budget["total"])
-
-        def mask_of(s):
-            return jnp.ones((A,), bool) if st.full_mask else env["mask"][s]
-
-        s, t = carry.s, carry.t
-        row = learner.row(s, t)
-        a = learner.choose(lstate, learner.policy(lstate, row, mask_of(s), hyper, clock), u_act)
-
-        # Environment: sample s' from the sparse successor table.
-        sa = s * A + a
-        if st.stochastic:
-            j = jnp.minimum(jnp.sum((env["cum"][sa] <= u_env).astype(jnp.int32)), Ks - 1)
-        else:
-            j = 0
-        s2, r, term = env["next"][sa, j], env["rew"][sa, j], env["term"][sa, j]
-        if st.noisy:
-            wa, rng_state = rng.next_word(rng_state)
-            wb, rng_state = rng.next_word(rng_state)
-            r = r + env["std"][sa] * _box_muller(wa, wb)
-        t2 = t + 1
-        trunc = (~term) & (t2 >= env["limit"]) if st.has_limit else jnp.bool_(False)
-        done = term | trunc
-        discount = hyper["gamma"] * (1.0 - term.astype(jnp.float32))
-
-        extra = []
-        for _ in range(n_extra):
-            w, rng_state = rng.next_word(rng_state)
-            extra.append(_uniform21(w >> 11))
-        transition = Step(row, a, r, discount, learner.row(s2, t2), mask_of(s2), t2, done)
-        lstate = learner.update(lstate, transition, hyper, clock, Draws(coin, tuple(extra)))
-
-        ep_ret = carry.ep_return + r
-        if st.random_start:
-            s0 = jnp.minimum(jnp.searchsorted(env["init_cdf"], u_reset, side="right"), S - 1).astype(jnp.int32)
-        else:
-            s0 = env["start"]
-        new = EngineState(
-            lstate,
-            jnp.where(done, s0, s2),
-            jnp.where(done, 0, t2),
-            jnp.where(done, 0.0, ep_ret),
-            carry.ep_count + done.astype(jnp.int32),
-            carry.steps + 1,
-            jnp.stack(rng_state),
-        )
-        out = {"done": done, "ret": ep_ret, "len": t2}
-        if st.record:
-            out.update(obs=s, action=a, reward=r, next_obs=s2, terminated=term, truncated=trunc,
-                       episode=carry.ep_count, valid=jnp.bool_(True))
-        return new, out
-
-    def one_seed(state_k: EngineState, hyper, env, budget, n_steps):
-        """Up to ``n_steps`` steps of one seed, stopping early once its budget is spent or its
-        episode buffer is full (the rest simply runs in the next chunk)."""
-        _, template = jax.eval_shape(step, state_k, hyper, env, budget)
-        # Finished episodes go to slot e: each step writes its running return and length
-        # there, and a finished episode moves e on, so slot e keeps the final values.
-        episodes = {"ret": jnp.zeros((episode_slots,), jnp.float32),
-                    "len": jnp.zeros((episode_slots,), jnp.int32)}
-        steps_out = {k: jnp.zeros((length,), v.dtype) for k, v in template.items()
-                     if k not in ("done", "ret", "len")}
-
-        def running(loop):
-            i, e, carry, _, _ = loop
-            go = (i < n_steps) & (carry.steps < budget["steps"]) & (e < episode_slots)
-            if not st.steps_mode:
-                go = go & (carry.ep_count < budget["episodes"])
-            return go
-
-        def advance(loop):
-            i, e, carry, eps, recs = loop
-            carry, out = step(carry, hyper, env, budget)
-            eps = {"ret": eps["ret"].at[e].set(out["ret"]), "len": eps["len"].at[e].set(out["len"])}
-            recs = {k: recs[k].at[i].set(out[k]) for k in recs}
-            return i + 1, e + out["done"].astype(jnp.int32), carry, eps, recs
-
-        n, e, state_k, episodes, steps_out = jax.lax.while_loop(
-            running, advance, (jnp.int32(0), jnp.int32(0), state_k, episodes, steps_out))
-        return state_k, {**episodes, **steps_out}, n, e
-
-    def chunk(state: EngineState, hyper, env, budget, n_steps):
-        # Seeds run one after another (lax.map), each as a scalar loop: see the module docstring.
-        return jax.lax.map(lambda s_k: one_seed(s_k, hyper, env, budget, n_steps), state)
-
-    devices = _seed_devices(st.K)
-    if len(devices) > 1:
-        from jax.sharding import Mesh, PartitionSpec
-
-        seeds_axis, replicated = PartitionSpec("seeds"), PartitionSpec()
-        chunk = jax.shard_map(
-            chunk, mesh=Mesh(np.array(devices), ("seeds",)),
-            in_specs=(seeds_axis, replicated, replicated, replicated, replicated), out_specs=seeds_axis,
-            check_vma=False,
-        )
-    return jax.jit(chunk, donate_argnums=(0,))  # (state, per-seed outputs, steps taken, episodes finished)
 
 
 class TabularTrainer:
@@ -343,7 +138,7 @@ class TabularTrainer:
                 "give a steps budget (steps=N) instead of episodes."
             )
         succ = mdp.successors
-        self.static = _Static(
+        self.static = ChunkStatic(
             learner=self.learner.static_key, K=self.seeds, S=mdp.num_states, A=mdp.num_actions,
             Ks=succ.next_state.shape[2], length=self.chunk_size if self.record else 0,
             episode_slots=self.episode_slots,
@@ -392,7 +187,7 @@ class TabularTrainer:
         st = self.static
         one = self.learner.init(self._hyper)
         learner = jax.tree.map(lambda x: jnp.broadcast_to(x, (st.K, *jnp.shape(x))), one)
-        rng_state, s0 = _seed_streams(jnp.int32(self.seed), jnp.arange(st.K), self._env_arrays["init_cdf"])
+        rng_state, s0 = seed_streams(jnp.int32(self.seed), jnp.arange(st.K), self._env_arrays["init_cdf"])
 
         def z():
             return jnp.zeros(st.K, jnp.int32)
@@ -584,7 +379,7 @@ class TabularTrainer:
     def state_arrays(self) -> dict[str, np.ndarray]:
         arrays: dict[str, np.ndarray] = {}
         arrays.update(flatten_tree(self.state.learner, "learner/"))
-        for name in _STATE_FIELDS:
+        for name in STATE_FIELDS:
             arrays[f"state/{name}"] = np.asarray(getattr(self.state, name))
         for i, name in enumerate(("seed", "return", "length")):
             arrays[f"episodes/{name}"] = (
@@ -657,7 +452,7 @@ class TabularTrainer:
         if meta["trainer_format_version"] == 1:
             arrays = _arrays_from_version_1(arrays)
         learner = jax.tree.map(jnp.asarray, unflatten_tree(trainer.state.learner, arrays, "learner/"))
-        fields = {name: jnp.asarray(arrays[f"state/{name}"]) for name in _STATE_FIELDS}
+        fields = {name: jnp.asarray(arrays[f"state/{name}"]) for name in STATE_FIELDS}
         trainer.state = EngineState(learner=learner, **fields)
         trainer.chunk_index = int(meta["chunk_index"])
         trainer.wall_seconds = float(meta["wall_seconds"])
