@@ -280,3 +280,14 @@ def test_a_second_run_with_the_same_shapes_compiles_nothing_and_uses_its_own_val
     n = len(tabular._PROGRAMS)
     ql.train(mdp, steps=80, seeds=2, epsilon="linear:0.5,0.2,0.3")
     assert len(tabular._PROGRAMS) == n
+
+
+def test_predict_is_the_greedy_action_of_a_state():
+    run = ql.train(chain(3), episodes=200, seeds=2, alpha=0.5, gamma=0.9, epsilon=0.3)
+    policy = run.greedy_policy()
+    assert run.predict(0) == policy[0, 0] == 1 and run.predict(1, seed_index=1) == policy[1, 1] == 1
+    np.testing.assert_array_equal(run.predict(np.array([0, 1])), policy[0, :2])
+    with pytest.raises(QLearnError, match="obs must be a state index"):
+        run.predict(7)
+    with pytest.raises(QLearnError, match="seed_index"):
+        run.predict(0, seed_index=2)

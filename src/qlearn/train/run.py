@@ -1,4 +1,5 @@
-"""The result of a tabular training run: tables, per-episode statistics, and what to do next."""
+"""What training returns: :class:`RunBase`, the part every family's run shares, and the tabular
+family's :class:`Run` (tables, per-episode statistics, exact evaluation on the MDP)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,31 @@ from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 
 
+class RunBase:
+    """What every run has, whatever its family (the shell reads runs through this).
+
+    Attributes: ``algo``, ``config`` (dict of every hyperparameter), ``seeds``, ``seed``,
+    ``steps`` (env steps per seed), ``episode_returns`` / ``episode_lengths`` (seeds, E) padded
+    with NaN / -1, ``num_episodes`` (seeds,), ``metrics`` (one dict per chunk),
+    ``wall_seconds``; ``kind`` names the family. Methods: ``predict(obs, seed_index=0)`` (the
+    greedy action), ``evaluate(episodes=None, ...)`` (greedy returns per seed), ``save(dir)``
+    (``qlearn.load`` reads it back).
+    """
+
+    kind: str = ""
+
+    def predict(self, obs: Any, seed_index: int = 0) -> Any:
+        raise NotImplementedError
+
+    def evaluate(self, episodes: int | None = None, **kwargs: Any) -> np.ndarray:
+        raise NotImplementedError
+
+    def save(self, directory) -> None:
+        raise NotImplementedError
+
+
 @dataclass
-class Run:
+class Run(RunBase):
     """What ``qlearn.train`` returns for a tabular learner.
 
     Attributes:
@@ -49,6 +73,18 @@ class Run:
         mask = self.mdp.action_mask
         q = np.where(mask, self.q, -np.inf) if self.q.ndim == 3 else np.where(mask[None], self.q, -np.inf)
         return np.argmax(q, axis=-1)
+
+    def predict(self, obs: Any, seed_index: int = 0) -> Any:
+        """Greedy action of seed ``seed_index`` in state ``obs`` (an int) or states (an int
+        array); for per-step tables (UCB-Q), the first step's."""
+        seed_index = int(check_range("seed_index", seed_index, 0, self.seeds - 1, integer=True))
+        policy = self.greedy_policy()[seed_index]
+        policy = policy[0] if policy.ndim == 2 else policy
+        states = np.asarray(obs)
+        if states.dtype.kind not in "iu" or np.any(states < 0) or np.any(states >= policy.shape[0]):
+            raise QLearnError(f"obs must be a state index in [0, {policy.shape[0]}), got {obs!r}.")
+        a = policy[states]
+        return int(a) if a.ndim == 0 else a
 
     def values(self) -> np.ndarray:
         """max_a Q(s, a) per seed, (seeds, S) (non-terminal states)."""
