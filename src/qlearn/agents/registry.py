@@ -50,6 +50,15 @@ class Family:
     default_env: str
     finite_env: bool  # the trainer needs a finite env (one with to_mdp())
     prepare: str | None = None
+    resolve: str | None = None  # "module:function" turning an env name into the trainer's env (the
+    # CLI calls it before writing any file, so a bad name fails first); None: the finite envs' make
+
+    def resolve_env(self, env: Any) -> Any:
+        if self.resolve is None:
+            from qlearn.envs.registry import make
+
+            return make(env) if isinstance(env, str) else env
+        return _import(self.resolve)(env)
 
     def trainer_cls(self) -> Any:
         return _import(self.trainer)
@@ -100,8 +109,8 @@ def register_algo(name: str, config_cls: type, description: str, family: Family,
 
 
 def _load_builtins() -> None:
+    import qlearn.agents.tabular  # noqa: F401  (first: families are listed in registration order)
     import qlearn.agents.deep  # noqa: F401
-    import qlearn.agents.tabular  # noqa: F401
 
 
 def list_algos() -> list[AlgoEntry]:
@@ -116,6 +125,11 @@ def get_algo(name: Any) -> AlgoEntry:
     if entry is None:
         raise unknown_name("algorithm", name, _ALGOS)
     return entry
+
+
+def list_families() -> list[Family]:
+    _load_builtins()
+    return list(_FAMILIES.values())
 
 
 def get_family(name: Any) -> Family:

@@ -36,8 +36,16 @@ from qlearn.cli.results import finish_run
 from qlearn.errors import QLearnError
 
 DEFAULT_ALGO = "q-learning"
-DEFAULT_SEEDS = 16  # for the help text; the defaults themselves are the families'
-DEFAULT_TABULAR_EPISODES = 1000
+
+
+def _family_defaults(what: str) -> str:
+    """The families' defaults for the help text, e.g. '16 tabular, 1 deep'."""
+    from qlearn.agents.registry import list_families
+
+    families = list_families()
+    if what == "seeds":
+        return ", ".join(f"{f.default_seeds} {f.name}" for f in families)
+    return ", ".join(f"{f.default_budget} {f.name}" for f in families if f.budgets[0] == what)
 
 
 def _train_parser(algo: str | None) -> argparse.ArgumentParser:
@@ -59,11 +67,12 @@ def _train_parser(algo: str | None) -> argparse.ArgumentParser:
                    help=f"environment: a built-in name (qlearn list) or gymnasium:ID (default: {DEFAULT_ENV})")
     p.add_argument("--algo", default=DEFAULT_ALGO, help=f"algorithm (default: {DEFAULT_ALGO}; see qlearn list)")
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--steps", type=int, default=None, metavar="N", help="env steps per seed")
+    budget.add_argument("--steps", type=int, default=None, metavar="N",
+                        help=f"env steps per seed (default: {_family_defaults('steps')})")
     budget.add_argument("--episodes", type=int, default=None, metavar="N",
-                        help=f"episodes per seed (default for tabular algorithms: {DEFAULT_TABULAR_EPISODES})")
+                        help=f"episodes per seed (default: {_family_defaults('episodes')})")
     p.add_argument("--seeds", type=int, default=None, metavar="K",
-                   help=f"independent runs trained at once (default: {DEFAULT_SEEDS} tabular, 1 deep)")
+                   help=f"independent runs trained at once (default: {_family_defaults('seeds')})")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="base random seed (default: 0)")
     p.add_argument("--out", default=None, metavar="DIR", help="run directory (default: runs/<env>-<algo>-<time>)")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")
@@ -147,15 +156,13 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
     hyper = hyperparameters_from_args(args, entry.config_cls)
     config = entry.config_cls(**hyper)  # validates every value before anything is written
     if not entry.family.finite_env and not (args.grid or args.start or args.walls or args.env_arg):
-        from qlearn.train.deep import resolve_env
-
         env_name = args.env or entry.family.default_env
-        env = resolve_env(env_name)  # JAX (gymnax) names and gymnasium:ID; fails here, before any file
+        env = entry.family.resolve_env(env_name)  # a bad name fails here, before any file
     else:
         env, env_name = build_env(args)
     if entry.family.finite_env and not is_finite(env):
         raise QLearnError(
-            f"algorithm '{entry.name}' is tabular and needs a finite environment; '{env_name}' is not one "
+            f"algorithm '{entry.name}' is {entry.kind} and needs a finite environment; '{env_name}' is not one "
             "(use a deep algorithm such as dqn)."
         )
     rundir = RunDir.create(args.out if args.out else default_run_dir(env_name, entry.name))

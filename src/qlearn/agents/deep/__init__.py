@@ -15,6 +15,7 @@ DEEP = register_family(Family(
     default_env="CartPole-v1",
     finite_env=False,
     prepare="qlearn.backend:prepare_for_deep",
+    resolve="qlearn.train.deep:resolve_env",
 ))
 
 register_algo(
