@@ -237,3 +237,30 @@ def test_the_cases_exercise_what_they_claim():
     assert np.any(np.abs(td) > 1) and np.any(np.abs(td) < 1)
     pre = forward(ONLINE, np.array([i[0] for i in items]))[0]
     assert np.all((pre > 0).any(0)) and np.all((pre < 0).any(0)) and np.all(np.abs(pre) > 1e-3)
+
+
+@pytest.mark.parametrize("tau", [1.0, 0.25])
+def test_target_net_follows_the_online_net_every_interval(tau):
+    """Every ``target_update_interval`` env steps the target moves to τ·online + (1-τ)·target
+    (τ = 1: a copy), before that step's training round; between those steps it stays put."""
+    config = DQNConfig(
+        learning_rate=LR, buffer_size=8, learning_starts=0, batch_size=3, train_freq=1, gradient_steps=1,
+        target_update_interval=4, tau=tau, gamma=GAMMA, net_arch=(2,), layer_norm=False, n_step=1,
+        lr_linear_decay=False,
+    )
+    agent = make_dqn(config, EnvInfo((2,), "float32", 2), TOTAL_STEPS)
+    state = agent.init(jax.random.PRNGKey(0))
+    state = state._replace(params=to_flax(ONLINE), target_params=to_flax(TARGET),
+                           buffer=uniform.add(state.buffer, item_batch(TRANSITIONS[:PREFILL])))
+    observe = jax.jit(agent.observe)
+    target = {k: np.asarray(x, np.float32).astype(np.float64) for k, x in TARGET.items()}
+    for step in range(8):
+        before = from_flax(state.params)
+        state, metrics = observe(state, transition(TRANSITIONS[3 + step % 2]), jax.random.PRNGKey(step), jnp.int32(step))
+        assert float(metrics["trained"]) == 1.0 and not np.allclose(from_flax(state.params)["W2"], before["W2"])
+        if (step + 1) % 4 == 0:  # env steps 4 and 8
+            target = {k: tau * before[k] + (1 - tau) * target[k] for k in target}
+        got = from_flax(state.target_params)
+        for k in target:
+            np.testing.assert_allclose(got[k], target[k], rtol=1e-6, atol=1e-7, err_msg=f"step {step} {k}")
+    assert not np.allclose(target["W1"], TARGET["W1"])  # it did move

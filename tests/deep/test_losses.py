@@ -116,5 +116,8 @@ def test_q_lambda_returns_by_hand():
     # G2 = 1 + .9*30 = 28; G1 = 1 + .9*20 = 19 (episode end: full bootstrap);
     # G0 = 1 + .9*(.5*10 + .5*19) = 14.05
     np.testing.assert_allclose(out, [14.05, 19.0, 28.0], rtol=1e-6)
+    # λ = 0.8 (λ = 0.5 cannot tell λ from 1 - λ): G0 = 1 + .9*(.2*10 + .8*19) = 16.48
+    out = losses.q_lambda_returns(r, disc, q_next, cont, 0.8)
+    np.testing.assert_allclose(out, [16.48, 19.0, 28.0], rtol=1e-6)
     # λ = 0 is one-step Q-learning
     np.testing.assert_allclose(losses.q_lambda_returns(r, disc, q_next, cont, 0.0), 1 + 0.9 * q_next, rtol=1e-6)
