@@ -74,3 +74,37 @@ def test_works_batched_over_leading_axes():
     q = jnp.array([[0.0, 1.0], [1.0, 0.0]])
     p = ex.epsilon_greedy_probs(q, jnp.ones((2, 2), bool), jnp.array([0.0, 1.0]))
     np.testing.assert_allclose(np.asarray(p), [[0.0, 1.0], [0.5, 0.5]])
+
+
+def test_ucb_bonus_of_a_once_tried_action_and_masked_counts():
+    """Close cases (each would flip under n ↦ max(n, 2) or masked actions counted in N(s)):
+    q = (0.5, 0), n = (4, 1), c = 1: scores 0.5 + sqrt(ln 6 / 4) = 1.169 and sqrt(ln 6) = 1.339."""
+    probs = ex.ucb_probs(jnp.array([0.5, 0.0]), jnp.ones(2, bool), jnp.array([4, 1]), 1.0)
+    np.testing.assert_array_equal(np.asarray(probs), [0.0, 1.0])
+    # action 2 is masked: N(s) = 1 + 4 = 5, scores sqrt(ln 6) = 1.339 and 0.683 + sqrt(ln 6 / 4) = 1.352
+    probs = ex.ucb_probs(jnp.array([0.0, 0.683, 9.0]), jnp.array([True, True, False]), jnp.array([1, 4, 0]), 1.0)
+    np.testing.assert_array_equal(np.asarray(probs), [0.0, 1.0, 0.0])
+    probs = ex.ucb_probs(jnp.array([0.0, 0.66, 9.0]), jnp.array([True, True, False]), jnp.array([1, 4, 0]), 1.0)
+    np.testing.assert_array_equal(np.asarray(probs), [1.0, 0.0, 0.0])
+
+
+def test_rows_are_independent_when_batched():
+    # per-row max, per-row softmax normalisation, per-row CDF
+    greedy = ex.epsilon_greedy_probs(jnp.array([[0.0, 1.0], [2.0, 0.0]]), jnp.ones((2, 2), bool), 0.0)
+    np.testing.assert_array_equal(np.asarray(greedy), [[0.0, 1.0], [1.0, 0.0]])
+    soft = np.asarray(ex.softmax_probs(jnp.array([[0.0, 1.0, 2.0], [1000.0, 0.0, 0.0]]), jnp.ones((2, 3), bool), 1.0))
+    e = np.exp([-2.0, -1.0, 0.0])
+    np.testing.assert_allclose(soft[0], e / e.sum(), rtol=1e-6)
+    np.testing.assert_allclose(soft[1], [1.0, 0.0, 0.0], atol=1e-6)
+    picks = ex.sample_from_probs(jnp.array([[1.0, 0.0], [0.0, 1.0]]), jnp.array([0.5, 0.5]))
+    np.testing.assert_array_equal(np.asarray(picks), [0, 1])
+    # the last action can be drawn
+    assert int(ex.sample_from_probs(jnp.array([0.0, 0.0, 1.0]), jnp.float32(0.99))) == 2
+
+
+def test_td_targets_batched_take_each_rows_own_action():
+    from qlearn.core.td import sarsa_target
+
+    q_t = jnp.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    out = sarsa_target(jnp.array([0.0, 1.0]), jnp.array([1.0, 0.5]), q_t, jnp.array([2, 0]))
+    np.testing.assert_allclose(np.asarray(out), [3.0, 1.0 + 0.5 * 4.0])

@@ -35,3 +35,13 @@ def test_parse_round_trip_and_errors():
         schedules.parse("epsilon", "linear:1,0")
     with pytest.raises(QLearnError, match="epsilon must be a number or a schedule"):
         schedules.parse("epsilon", "abc")
+
+
+def test_schedule_bounds_are_refused_with_one_sentence():
+    with pytest.raises(QLearnError, match="fraction"):
+        schedules.linear(1.0, 0.1, 0.0)  # reaching the end after 0% of the budget is no schedule
+    with pytest.raises(QLearnError, match="decay"):
+        schedules.exponential(1.0, 0.1, 1.5)
+    # a constant's value does not depend on time (and is finite at t = 0)
+    c = schedules.parse("epsilon", 0.25)
+    np.testing.assert_array_equal(np.asarray(c.value(np.array([0.0, 7.0]), 10.0)), [0.25, 0.25])
