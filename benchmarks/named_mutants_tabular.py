@@ -1,0 +1,103 @@
+"""Named mutants of the tabular learning rules: does the fast suite notice each one?
+
+    python benchmarks/named_mutants_tabular.py [NAME-FRAGMENT ...]
+    # writes benchmarks/results/named_mutants_tabular.json
+
+Each mutant is one source edit that breaks a learning rule (ε and 1−ε swapped, γ ignored,
+Double Q evaluating with its selector, ...). The script checks out HEAD into a scratch git
+worktree, applies one mutant at a time there, runs the fast tabular tests against that copy
+and records whether some test failed (killed) or all passed (survived). The checkout in use is
+never touched. docs/mutation.md has the results, the deep mutants and mutmut's score.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TESTS = ["tests/agents", "tests/train", "tests/core", "tests/reproductions", "tests/planning"]
+MUTANTS = [  # (name, file, original text, mutated text)
+    ("epsilon and 1-epsilon swapped", "src/qlearn/core/exploration.py",
+     "return eps * uniform_over(mask) + (1.0 - eps) * uniform_over(greedy_ties(q, mask))",
+     "return (1.0 - eps) * uniform_over(mask) + eps * uniform_over(greedy_ties(q, mask))"),
+    ("gamma ignored", "src/qlearn/train/tabular_engine.py",
+     'discount = hyper["gamma"] * (1.0 - term.astype(jnp.float32))',
+     'discount = 1.0 * (1.0 - term.astype(jnp.float32))'),
+    ("terminal transitions bootstrap", "src/qlearn/train/tabular_engine.py",
+     'discount = hyper["gamma"] * (1.0 - term.astype(jnp.float32))',
+     'discount = hyper["gamma"] * (1.0 - 0.0 * term.astype(jnp.float32))'),
+    ("truncation stops bootstrapping", "src/qlearn/train/tabular_engine.py",
+     'discount = hyper["gamma"] * (1.0 - term.astype(jnp.float32))',
+     'discount = hyper["gamma"] * (1.0 - done.astype(jnp.float32))'),
+    ("Double Q evaluates with its selector", "src/qlearn/agents/tabular/double_q.py",
+     "evaluate = jnp.where(first, n2, n1)", "evaluate = select"),
+    ("Double Q updates both tables", "src/qlearn/agents/tabular/double_q.py",
+     "w2 = jnp.where(first, 0.0, alpha_2)", "w2 = alpha_2"),
+    ("Sarsa bootstraps on the max (Q-learning)", "src/qlearn/agents/tabular/sarsa.py",
+     "target = sarsa_target(step.reward, step.discount, q[step.next_row], next_action)",
+     "target = step.reward + step.discount * q[step.next_row].max()"),
+    ("Expected Sarsa on the greedy action", "src/qlearn/core/td.py",
+     "v = jnp.sum(jnp.where(probs_t > 0, probs_t * q_t, 0.0), axis=-1)",
+     "v = jnp.max(q_t, axis=-1)"),
+    ("step size ignored (alpha = 1)", "src/qlearn/agents/tabular/base.py",
+     "return table.at[step.row, step.action].add(alpha * td_error)",
+     "return table.at[step.row, step.action].add(td_error)"),
+    ("per-visit alpha off by one visit", "src/qlearn/core/schedules.py",
+     "return jnp.power(jnp.maximum(jnp.asarray(n, jnp.float32), 1.0), p[0])",
+     "return jnp.power(jnp.asarray(n, jnp.float32) + 1.0, p[0])"),
+    ("UCB-Q bonus dropped", "src/qlearn/agents/tabular/ucb_q.py",
+     'target = step.reward + hyper["gamma"] * v_next + bonus',
+     'target = step.reward + hyper["gamma"] * v_next'),
+    ("UCB exploration bonus sign flipped", "src/qlearn/core/exploration.py",
+     "score = jnp.where(n > 0, q + bonus, jnp.inf)", "score = jnp.where(n > 0, q - bonus, jnp.inf)"),
+    ("softmax temperature inverted", "src/qlearn/core/exploration.py",
+     "z = (qm - jnp.max(qm, axis=-1, keepdims=True)) / tau", "z = (qm - jnp.max(qm, axis=-1, keepdims=True)) * tau"),
+    ("greedy ties to the lowest index", "src/qlearn/core/exploration.py",
+     "return eps * uniform_over(mask) + (1.0 - eps) * uniform_over(greedy_ties(q, mask))",
+     "return eps * uniform_over(mask) + (1.0 - eps) * (jnp.arange(q.shape[-1]) == "
+     "jnp.argmax(jnp.where(mask, q, NEG_INF), -1)[..., None])"),
+]
+
+
+def main(only: list[str]) -> int:
+    root = tempfile.mkdtemp(prefix="qlearn-mutants-")
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-f", root, "HEAD"], check=True,
+                   capture_output=True)
+    results = []
+    try:
+        for name, path, old, new in MUTANTS:
+            if only and not any(o in name for o in only):
+                continue
+            f = Path(root) / path
+            src = f.read_text()
+            if src.count(old) != 1:
+                raise SystemExit(f"mutant {name!r}: its original text is not in {path} exactly once")
+            f.write_text(src.replace(old, new))
+            t = time.time()
+            try:
+                r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *TESTS],
+                                   cwd=root, env={**os.environ, "PYTHONPATH": f"{root}/src"},
+                                   capture_output=True, text=True, timeout=900)
+            finally:
+                f.write_text(src)
+            failed = [line for line in r.stdout.splitlines() if line.startswith("FAILED")]
+            results.append({"mutant": name, "file": path, "killed": r.returncode != 0, "by": failed[:1],
+                            "seconds": round(time.time() - t)})
+            print(json.dumps(results[-1]), flush=True)
+    finally:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", root], capture_output=True)
+    killed = sum(r["killed"] for r in results)
+    out = REPO / "benchmarks" / "results" / "named_mutants_tabular.json"
+    out.write_text(json.dumps({"command": "python benchmarks/named_mutants_tabular.py " + " ".join(only),
+                               "date": time.strftime("%Y-%m-%d"), "killed": killed, "of": len(results),
+                               "mutants": results}, indent=1))
+    print(f"{killed} of {len(results)} killed; wrote {out}")
+    return 0 if killed == len(results) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
