@@ -7,11 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from qlearn.agents.deep.common import EnvInfo, Transition
+from qlearn.agents.deep.common import Transition
 from qlearn.agents.deep.dqn import DQNConfig, ReplayItem, make_dqn
 from qlearn.agents.deep.pqn import PQNConfig
 from qlearn.agents.registry import get_algo
 from qlearn.envs.jax_envs import make_jax_env
+from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.errors import QLearnError
 from qlearn.replay import uniform
 from qlearn.train.deep import DeepTrainer, load_deep, make_jax_driver, train_deep
@@ -134,7 +135,7 @@ def test_all_options_together():
     from qlearn.agents.deep.dqn import make_network
     from qlearn.train.deep import make_config
 
-    logits = np.asarray(make_network(make_config("dqn", run.config), run.env_info).apply(
+    logits = np.asarray(make_network(make_config("dqn", run.config), run.env_spec).apply(
         jax.tree.map(lambda x: x[0], run.params), obs), np.float64)
     assert logits.shape == (2, 2, 11)
     probs = np.exp(logits - logits.max(-1, keepdims=True))
@@ -152,7 +153,7 @@ def test_truncation_bootstraps_and_final_obs_is_stored():
     the true last observation (not the reset one), and the next stored obs starts a new episode."""
     env, params = make_jax_env("CartPole-v1")
     params = params.replace(max_steps_in_episode=5)
-    info = EnvInfo((4,), "float32", 2)
+    info = EnvSpec((4,), "float32", Discrete(2))
     config = DQNConfig(
         learning_starts=10**6, buffer_size=64, net_arch=(8,), n_step=1, exploration_initial_eps=0.0, exploration_final_eps=0.0
     )
@@ -190,7 +191,7 @@ def test_round_with_hoisted_target_pass_equals_per_step_targets(extra):
     reference runs it per gradient step. Same indices, same updates: params agree to rounding."""
     cfg = DQNConfig(learning_starts=0, train_freq=1, gradient_steps=16, batch_size=8, buffer_size=64, n_step=1,
                     net_arch=(16, 16), target_update_interval=1000, **extra)
-    info = EnvInfo((3,), "float32", 2)
+    info = EnvSpec((3,), "float32", Discrete(2))
     fast, slow = make_dqn(cfg, info, 1000), make_dqn(cfg, info, 1000, hoist_target=False)
     state = fast.init(jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)

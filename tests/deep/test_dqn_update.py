@@ -21,8 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from qlearn.agents.deep.common import EnvInfo, Transition
+from qlearn.agents.deep.common import Transition
 from qlearn.agents.deep.dqn import DQNConfig, ReplayItem, make_dqn
+from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.replay import prioritized as per
 from qlearn.replay import uniform
 
@@ -160,7 +161,7 @@ def test_two_gradient_steps_by_hand(case):
         target_update_interval=1000, gamma=GAMMA, net_arch=(2,), layer_norm=False, n_step=1, lr_linear_decay=False,
         prioritized_alpha=ALPHA, prioritized_beta0=BETA0, prioritized_eps=PER_EPS, **opts,
     )
-    agent = make_dqn(config, EnvInfo((2,), "float32", 2), TOTAL_STEPS)
+    agent = make_dqn(config, EnvSpec((2,), "float32", Discrete(2)), TOTAL_STEPS)
     state = agent.init(jax.random.PRNGKey(0))
     assert jax.tree.structure(state.params) == jax.tree.structure(to_flax(ONLINE))
     state = state._replace(params=to_flax(ONLINE), target_params=to_flax(TARGET))
@@ -248,7 +249,7 @@ def test_target_net_follows_the_online_net_every_interval(tau):
         target_update_interval=4, tau=tau, gamma=GAMMA, net_arch=(2,), layer_norm=False, n_step=1,
         lr_linear_decay=False,
     )
-    agent = make_dqn(config, EnvInfo((2,), "float32", 2), TOTAL_STEPS)
+    agent = make_dqn(config, EnvSpec((2,), "float32", Discrete(2)), TOTAL_STEPS)
     state = agent.init(jax.random.PRNGKey(0))
     state = state._replace(params=to_flax(ONLINE), target_params=to_flax(TARGET),
                            buffer=uniform.add(state.buffer, item_batch(TRANSITIONS[:PREFILL])))

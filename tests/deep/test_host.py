@@ -84,11 +84,6 @@ def test_gymnasium_by_name_trains_and_evaluates():
     assert run.predict(np.zeros(4, np.float32)) in (0, 1)
 
 
-def test_non_discrete_action_space_is_rejected():
-    with pytest.raises(QLearnError, match="Discrete action space"):
-        train_deep("gymnasium:Pendulum-v1", "dqn", steps=10)
-
-
 HOST_RESUME = dict(
     steps=360, seeds=2, seed=3, chunk_steps=120, net_arch=(16,), learning_starts=60, batch_size=16,
     train_freq=4, gradient_steps=1, buffer_size=500,

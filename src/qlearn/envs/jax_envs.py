@@ -14,8 +14,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from qlearn.errors import QLearnError, unknown_name
 
 JAX_ENV_NAMES = (
@@ -89,7 +87,7 @@ def is_jax_env_name(name: Any) -> bool:
 
 
 def make_jax_env(name: str, **env_kwargs: Any) -> tuple[Any, Any]:
-    """The gymnax env and its default params for a supported name (discrete actions only)."""
+    """The gymnax env and its default params for a supported name."""
     if name not in JAX_ENV_NAMES:
         raise unknown_name("JAX env", name, JAX_ENV_NAMES)
     if name == "chain-jax":
@@ -107,14 +105,3 @@ def make_jax_env(name: str, **env_kwargs: Any) -> tuple[Any, Any]:
         raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
     return env, params
 
-
-def env_info(env: Any, params: Any):
-    """Observation shape/dtype and number of actions of a gymnax env."""
-    import jax
-
-    from qlearn.agents.deep.common import EnvInfo
-
-    # shapes only: no compilation
-    obs, _ = jax.eval_shape(env.reset, jax.ShapeDtypeStruct((2,), np.uint32), params)
-    dtype = "float32" if np.dtype(obs.dtype).kind == "f" else str(np.dtype(obs.dtype))
-    return EnvInfo(tuple(obs.shape), dtype, int(env.action_space(params).n))

@@ -26,10 +26,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from qlearn.agents.deep import DEEP
-from qlearn.agents.deep.common import DeepAgent, EnvInfo, Transition, config_dict
+from qlearn.agents.deep.common import DeepAgent, Transition, config_dict
 from qlearn.agents.registry import get_algo
 from qlearn.backend import prepare_for_deep, seed_devices
 from qlearn.envs import jax_envs
+from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.errors import QLearnError, check_range, unknown_name
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 
@@ -103,8 +104,8 @@ def _parse_policy_kwargs(value: Any) -> dict[str, Any]:
     return {"net_arch": tuple(value["net_arch"])} if "net_arch" in value else {}
 
 
-def build_agent(algo: str, config: Any, info: EnvInfo, total_env_steps: int) -> DeepAgent:
-    return get_algo(algo).learner(config, info, total_env_steps)
+def build_agent(algo: str, config: Any, spec: EnvSpec, total_env_steps: int) -> DeepAgent:
+    return get_algo(algo).learner(config, spec, total_env_steps)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -250,12 +251,12 @@ def _cached_jax_driver(algo: str, config: Any, handle: Any, total_env_steps: int
     """Reuse the compiled programs of an identical earlier run (same algo, config, env, length):
     repeated runs, restores and sweeps over seeds then skip compilation."""
     devices = () if single_seed else tuple(seed_devices(seeds))
-    key = (algo, config, handle.spec, total_env_steps, single_seed, len(devices), _options_key())
-    if handle.spec is None:
+    key = (algo, config, handle.name, total_env_steps, single_seed, len(devices), _options_key())
+    if handle.name is None:
         key = None
     if key is not None and key in _DRIVER_CACHE:
         return _DRIVER_CACHE[key]
-    agent = build_agent(algo, config, handle.info, total_env_steps)
+    agent = build_agent(algo, config, handle.spec, total_env_steps)
     entry = (agent, *make_jax_driver(agent, handle.jax_env, handle.jax_params, config.num_envs, single_seed, devices))
     if key is not None:
         if len(_DRIVER_CACHE) >= _DRIVER_CACHE_SIZE:
@@ -271,8 +272,8 @@ def _cached_jax_driver(algo: str, config: Any, handle: Any, total_env_steps: int
 @dataclass
 class EnvHandle:
     kind: str  # "jax" or "gymnasium"
-    spec: str | None  # a name that rebuilds it ("CartPole-v1", "gymnasium:CartPole-v1"), None for objects
-    info: EnvInfo
+    name: str | None  # a name that rebuilds it ("CartPole-v1", "gymnasium:CartPole-v1"), None for objects
+    spec: EnvSpec
     jax_env: Any = None
     jax_params: Any = None
     gym_env: Any = None  # the gymnasium.Env object, when one was given
@@ -283,24 +284,23 @@ def resolve_env(env: Any) -> EnvHandle:
         return env
     if isinstance(env, str):
         if env.startswith("gymnasium:"):
-            from qlearn.train.host import env_info as gym_env_info, make_single
+            from qlearn.train.host import make_single
 
             gym_id = env[len("gymnasium:"):]
-            return EnvHandle("gymnasium", env, gym_env_info(make_single(gym_id, None)))
+            return EnvHandle("gymnasium", env, EnvSpec.from_gymnasium(make_single(gym_id, None), env))
         jenv, params = jax_envs.make_jax_env(env)
-        return EnvHandle("jax", env, jax_envs.env_info(jenv, params), jenv, params)
+        return EnvHandle("jax", env, EnvSpec.from_gymnax(jenv, params, env), jenv, params)
     if isinstance(env, jax_envs.JaxEnv):
         # a name rebuilds it when it has no arguments; otherwise it is an object (env= on load)
-        return EnvHandle("jax", None if env.kwargs else env.name, jax_envs.env_info(env.env, env.params),
+        return EnvHandle("jax", None if env.kwargs else env.name, EnvSpec.from_gymnax(env.env, env.params, repr(env)),
                          env.env, env.params)
     try:
         import gymnasium
     except ImportError:  # pragma: no cover
         gymnasium = None
     if gymnasium is not None and isinstance(env, gymnasium.Env):
-        from qlearn.train.host import env_info as gym_env_info, make_single
-
-        return EnvHandle("gymnasium", None, gym_env_info(env), gym_env=env)
+        label = getattr(getattr(env, "spec", None), "id", None) or type(env).__name__
+        return EnvHandle("gymnasium", None, EnvSpec.from_gymnasium(env, label), gym_env=env)
     raise QLearnError(
         "env must be a JAX env name such as 'CartPole-v1' (or qlearn.make of one), 'gymnasium:ID' or a gymnasium.Env, "
         f"got {type(env).__name__}."
@@ -361,7 +361,7 @@ class DeepTrainer:
         num_chunks = -(-total_vec // max(self.chunk_steps // self.num_envs, 1))
         self.vec_chunk = -(-total_vec // num_chunks)
         self.total_vec_steps = self.vec_chunk * num_chunks
-        self.agent = build_agent(algo, self.config, self.env.info, self.total_vec_steps * self.num_envs)
+        self.agent = build_agent(algo, self.config, self.env.spec, self.total_vec_steps * self.num_envs)
         self.vec_step = 0
         self.chunk_index = 0
         self.metrics: list[dict] = []
@@ -476,8 +476,8 @@ class DeepTrainer:
         return DeepRun(
             algo=self.algo,
             config=config_dict(self.config),
-            env=self.env.spec,
-            env_info=self.env.info,
+            env=self.env.name,
+            env_spec=self.env.spec,
             seeds=self.seeds,
             seed=self.seed,
             steps=self.step,
@@ -497,9 +497,9 @@ class DeepTrainer:
             "content": "trainer",
             "algo": self.algo,
             "config": config_dict(self.config),
-            "env": self.env.spec,
+            "env": self.env.name,
             "driver": self.env.kind,
-            "env_info": _info_json(self.env.info),
+            "env_spec": self.env.spec.to_json(),
             "seeds": self.seeds,
             "seed": self.seed,
             "steps": self.steps,
@@ -563,12 +563,13 @@ class DeepTrainer:
         return trainer
 
 
-def _info_json(info: EnvInfo) -> dict:
-    return {"obs_shape": list(info.obs_shape), "obs_dtype": info.obs_dtype, "num_actions": info.num_actions}
-
-
-def _info_from_json(d: dict) -> EnvInfo:
-    return EnvInfo(tuple(d["obs_shape"]), d["obs_dtype"], int(d["num_actions"]))
+def _spec_from_meta(meta: dict) -> EnvSpec:
+    """The env spec a checkpoint recorded; checkpoints before the env spec stored ``env_info``
+    (observation shape and dtype, number of discrete actions)."""
+    if "env_spec" in meta:
+        return EnvSpec.from_json(meta["env_spec"])
+    info = meta["env_info"]
+    return EnvSpec(tuple(info["obs_shape"]), info["obs_dtype"], Discrete(int(info["num_actions"])), meta.get("env"))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -587,7 +588,7 @@ class DeepRun:
     algo: str
     config: dict
     env: str | None
-    env_info: EnvInfo
+    env_spec: EnvSpec
     seeds: int
     seed: int
     steps: int
@@ -606,7 +607,7 @@ class DeepRun:
     def _agent(self) -> DeepAgent:
         if "agent" not in self._cache:
             config = make_config(self.algo, self.config)
-            self._cache["agent"] = build_agent(self.algo, config, self.env_info, max(self.steps, 1))
+            self._cache["agent"] = build_agent(self.algo, config, self.env_spec, max(self.steps, 1))
         return self._cache["agent"]
 
     def _seed_params(self, seed_index: int):
@@ -615,8 +616,8 @@ class DeepRun:
 
     def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
         """Q-values for one observation (actions,) or a batch (batch, actions)."""
-        obs = np.asarray(obs, dtype=self.env_info.obs_dtype)
-        shape = self.env_info.obs_shape
+        obs = np.asarray(obs, dtype=self.env_spec.obs_dtype)
+        shape = self.env_spec.obs_shape
         if obs.shape == shape:
             single = True
             obs = obs[None]
@@ -626,7 +627,7 @@ class DeepRun:
             raise QLearnError(
                 f"obs must have shape {shape} or (batch, {', '.join(map(str, shape))}), got {obs.shape}."
             )
-        key = (self.algo, make_config(self.algo, self.config), self.env_info, _options_key())
+        key = (self.algo, make_config(self.algo, self.config), self.env_spec, _options_key())
         if key not in _Q_CACHE:
             if len(_Q_CACHE) >= _DRIVER_CACHE_SIZE:
                 _Q_CACHE.pop(next(iter(_Q_CACHE)))
@@ -653,7 +654,7 @@ class DeepRun:
             "algo": self.algo,
             "config": self.config,
             "env": self.env,
-            "env_info": _info_json(self.env_info),
+            "env_spec": self.env_spec.to_json(),
             "seeds": self.seeds,
             "seed": self.seed,
             "steps": self.steps,
@@ -677,7 +678,7 @@ def load_deep(directory, env: Any = None) -> DeepRun:
     if meta.get("content") == "trainer":
         return DeepTrainer.restore(directory, env=env).result()
     run = DeepRun(
-        algo=meta["algo"], config=meta["config"], env=meta["env"], env_info=_info_from_json(meta["env_info"]),
+        algo=meta["algo"], config=meta["config"], env=meta["env"], env_spec=_spec_from_meta(meta),
         seeds=int(meta["seeds"]), seed=int(meta["seed"]), steps=int(meta["steps"]), params=None,
         episode_returns=arrays["returns"], episode_lengths=arrays["lengths"], num_episodes=arrays["counts"],
         metrics=list(meta["metrics"]), wall_seconds=float(meta["wall_seconds"]),
@@ -701,7 +702,7 @@ def evaluate_deep(run: DeepRun, episodes: int = 20, seed: int | None = None) -> 
             raise QLearnError("this run was trained on a gymnasium.Env object; load it with env= to evaluate it.")
         handle = run._env_handle = resolve_env(run.env)
     if handle.kind == "jax":
-        key = (run.algo, make_config(run.algo, run.config), handle.spec, _options_key())
+        key = (run.algo, make_config(run.algo, run.config), handle.name, _options_key())
         if key not in _EVAL_CACHE:
             max_steps = int(getattr(handle.jax_params, "max_steps_in_episode", 1000))
             if len(_EVAL_CACHE) >= _DRIVER_CACHE_SIZE:

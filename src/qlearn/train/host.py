@@ -30,7 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qlearn.agents.deep.common import DeepAgent, EnvInfo, Transition
+from qlearn.agents.deep.common import DeepAgent, Transition
+from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError
 
 MAX_EVAL_STEPS = 100_000
@@ -50,24 +51,12 @@ def make_single(gym_id: str, kwargs: dict | None = None):
         raise QLearnError(f"cannot make Gymnasium env '{gym_id}': {e}") from None
 
 
-def env_info(env: Any) -> EnvInfo:
-    gym = _gym()
-    space = env.action_space
-    if not isinstance(space, gym.spaces.Discrete):
-        raise QLearnError(f"deep Q-learning needs a Discrete action space, got {space}.")
-    obs_space = env.observation_space
-    if not isinstance(obs_space, gym.spaces.Box):
-        raise QLearnError(f"deep Q-learning needs a Box observation space, got {obs_space}.")
-    dtype = "float32" if np.dtype(obs_space.dtype).kind == "f" else str(np.dtype(obs_space.dtype))
-    return EnvInfo(tuple(obs_space.shape), dtype, int(space.n))
-
-
 def make_vector(handle: Any, n: int):
     """A SyncVectorEnv of ``n`` copies with SAME_STEP autoreset."""
     gym = _gym()
     mode = gym.vector.AutoresetMode.SAME_STEP
     if handle.gym_env is None:
-        gym_id = handle.spec[len("gymnasium:"):]
+        gym_id = handle.name[len("gymnasium:"):]
         fns = [lambda: make_single(gym_id)] * n
     else:
         base = handle.gym_env
@@ -89,12 +78,13 @@ def _step_key(run_key, chunk_index, t):
 class HostDriver:
     def __init__(self, agent: DeepAgent, handle: Any, seeds: int, num_envs: int, seed: int) -> None:
         self.agent, self.handle, self.seeds, self.num_envs, self.seed = agent, handle, seeds, num_envs, seed
-        self.info: EnvInfo = handle.info
+        self.spec: EnvSpec = handle.spec
         self.venv = make_vector(handle, seeds * num_envs)
-        n = self.info.num_actions
-        self._log_dtype = np.uint8 if n <= 256 else np.uint16 if n <= 65536 else np.int32
-        self._logged: list[np.ndarray] = []  # one (chunk steps, seeds·num_envs) array per chunk
-        self._replayed = np.zeros((0, seeds * num_envs), self._log_dtype)  # the log a restore replayed
+        # actions as the env takes them: (seeds·num_envs, *action shape) of the action dtype
+        self._action_shape = (seeds * num_envs,) + self.spec.action_shape
+        self._log_dtype = np.dtype(self.spec.action_dtype)
+        self._logged: list[np.ndarray] = []  # one (chunk steps, *action shape) array per chunk
+        self._replayed = np.zeros((0,) + self._action_shape, self._log_dtype)  # the log a restore replayed
 
         def act_one(state, obs, run_key, chunk_index, t, step):
             k_act = jax.random.split(_step_key(run_key, chunk_index, t))[0]
@@ -129,13 +119,13 @@ class HostDriver:
 
     def init(self, init_keys) -> HostCarry:
         obs, _ = self.venv.reset(seed=self.seed)
-        obs = self._shape(np.asarray(obs, self.info.obs_dtype))
+        obs = self._shape(np.asarray(obs, self.spec.obs_dtype))
         zeros = np.zeros((self.seeds, self.num_envs), np.float32)
         return HostCarry(self._init(init_keys), obs, zeros, zeros.astype(np.int64))
 
     def run(self, carry: HostCarry, run_keys, chunk_index: int, start_step: int, length: int):
         S, E = self.seeds, self.num_envs
-        dtype = self.info.obs_dtype
+        dtype = self.spec.obs_dtype
         state, obs = carry.agent, carry.obs
         ep_ret, ep_len = carry.episode_return.copy(), carry.episode_length.copy()
         dones = np.zeros((S, length, E), bool)
@@ -144,11 +134,11 @@ class HostDriver:
         zeros = jnp.zeros((S,))
         acc = {"loss": zeros, "q_mean": zeros, "trained": zeros, "finite": jnp.ones((S,), bool)}
         action = np.asarray(self._act(state, obs, run_keys, chunk_index, 0, start_step))
-        sent = np.zeros((length, S * E), self._log_dtype)
+        sent = np.zeros((length,) + self._action_shape, self._log_dtype)
         self._logged.append(sent)
         for t in range(length):
-            sent[t] = action.reshape(-1)
-            next_obs, reward, terminated, truncated, info = self.venv.step(action.reshape(-1))
+            sent[t] = action.reshape(self._action_shape)
+            next_obs, reward, terminated, truncated, info = self.venv.step(sent[t])
             next_obs = np.asarray(next_obs, dtype)
             done = np.logical_or(terminated, truncated)
             final_obs = next_obs.copy()
@@ -187,17 +177,19 @@ class HostDriver:
 
     # -- resume --------------------------------------------------------------------------------
     def action_log(self) -> np.ndarray:
-        """Every action sent so far, (vector steps, seeds·num_envs)."""
+        """Every action sent so far, (vector steps, seeds·num_envs, *action shape) of the action dtype."""
         return np.concatenate([self._replayed, *self._logged]) if self._logged else self._replayed
 
     def replay(self, carry: HostCarry, actions: np.ndarray, saved_obs: np.ndarray) -> HostCarry:
         """Put freshly reset envs back where the logged ``actions`` left them (see the module
         docstring); ``carry`` comes from :meth:`init`, its agent already restored."""
-        dtype = self.info.obs_dtype
+        dtype = self.spec.obs_dtype
         obs = None
+        # (older checkpoints logged discrete actions as uint8 / uint16: the same values)
+        actions = np.asarray(actions).astype(self._log_dtype).reshape((-1,) + self._action_shape)
         for row in actions:
-            obs, *_ = self.venv.step(row.astype(np.int64))
-        self._replayed = np.asarray(actions, self._log_dtype).reshape(-1, self.seeds * self.num_envs)
+            obs, *_ = self.venv.step(row)
+        self._replayed = actions
         self._logged = []
         if obs is None:
             return carry
@@ -214,7 +206,8 @@ class HostDriver:
 
 def evaluate_gymnasium(run: Any, handle: Any, episodes: int, eval_seed: int) -> np.ndarray:
     """Greedy returns (seeds, episodes) on ``episodes`` parallel copies of the Gymnasium env."""
-    dtype = run.env_info.obs_dtype
+    dtype = run.env_spec.obs_dtype
+    shape = (episodes,) + run.env_spec.action_shape
     out = np.zeros((run.seeds, episodes), np.float64)
     for s in range(run.seeds):
         venv = make_vector(handle if handle.gym_env is None else _copied(handle), episodes)
@@ -222,7 +215,7 @@ def evaluate_gymnasium(run: Any, handle: Any, episodes: int, eval_seed: int) -> 
         ret = np.zeros(episodes)
         alive = np.ones(episodes, bool)
         for _ in range(MAX_EVAL_STEPS):
-            action = np.asarray(run.predict(np.asarray(obs, dtype), seed_index=s)).reshape(-1)
+            action = np.asarray(run.predict(np.asarray(obs, dtype), seed_index=s)).reshape(shape)
             obs, reward, terminated, truncated, _ = venv.step(action)
             ret += np.where(alive, reward, 0.0)
             alive &= ~np.logical_or(terminated, truncated)

@@ -1,6 +1,6 @@
 """Deep Q-learning agents: DQN with its extensions as options, and PQN, in the deep family."""
 
-from qlearn.agents.deep.common import DeepAgent, EnvInfo, Transition
+from qlearn.agents.deep.common import DeepAgent, Transition
 from qlearn.agents.deep.dqn import DQNConfig, make_dqn
 from qlearn.agents.deep.pqn import PQNConfig, make_pqn
 from qlearn.agents.registry import Family, register_algo, register_family
@@ -33,4 +33,4 @@ register_algo(
     make_pqn,
 )
 
-__all__ = ["DEEP", "DQNConfig", "DeepAgent", "EnvInfo", "PQNConfig", "Transition", "make_dqn", "make_pqn"]
+__all__ = ["DEEP", "DQNConfig", "DeepAgent", "PQNConfig", "Transition", "make_dqn", "make_pqn"]

@@ -1,4 +1,4 @@
-"""What every deep agent shares: the transition record, the env description, the agent bundle.
+"""What every deep agent shares: the transition record, the agent bundle, config checks.
 
 A deep agent is a bundle of pure functions (:class:`DeepAgent`) used by both drivers — the
 jitted ``lax.scan`` driver for JAX envs and the Python host loop for Gymnasium envs
@@ -9,6 +9,7 @@ jitted ``lax.scan`` driver for JAX envs and the Python host loop for Gymnasium e
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import fields
 from typing import Any, NamedTuple
@@ -16,6 +17,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from qlearn.envs.spec import Box, Discrete, EnvSpec
 from qlearn.errors import QLearnError, check_range
 
 
@@ -30,17 +32,6 @@ class Transition(NamedTuple):
     next_obs: jax.Array  # the true next observation (before any autoreset)
 
 
-class EnvInfo(NamedTuple):
-    """What an agent needs to know about an env to build its networks and buffers."""
-
-    obs_shape: tuple[int, ...]
-    obs_dtype: str
-    num_actions: int
-
-    def example_obs(self) -> jax.Array:
-        return jnp.zeros(self.obs_shape, self.obs_dtype)
-
-
 class DeepAgent(NamedTuple):
     """The pure functions of one deep agent (all jittable; see the module docstring)."""
 
@@ -50,6 +41,18 @@ class DeepAgent(NamedTuple):
     q_values: Callable[[Any, jax.Array], jax.Array]  # (params, obs batch) -> (batch, actions)
     params: Callable[[Any], Any]  # agent state -> online network params
     epsilon: Callable[[jax.Array], jax.Array]  # step -> exploration rate
+
+
+def discrete_actions(spec: EnvSpec, algo: str) -> int:
+    """The number of actions of ``spec``'s Discrete action space; one sentence for any other."""
+    space = spec.action_space
+    if isinstance(space, Discrete):
+        return space.n
+    if isinstance(space, Box):
+        hint = "use a continuous-action algorithm"
+    else:
+        hint = f"flatten it into one Discrete({math.prod(space.nvec)}) space first"
+    raise QLearnError(f"{algo} needs a Discrete action space; {spec.describe()} has {space}: {hint}.")
 
 
 def help_text(text: str) -> dict:
@@ -107,13 +110,13 @@ def config_dict(config: Any) -> dict[str, Any]:
 
 __all__ = [
     "DeepAgent",
-    "EnvInfo",
     "Transition",
     "check_bool",
     "check_choice",
     "check_net_arch",
     "check_range",
     "config_dict",
+    "discrete_actions",
     "epsilon_greedy",
     "linear_schedule",
 ]

@@ -27,17 +27,18 @@ import optax
 
 from qlearn.agents.deep.common import (
     DeepAgent,
-    EnvInfo,
     Transition,
     check_bool,
     check_choice,
     check_net_arch,
+    discrete_actions,
     epsilon_greedy,
     help_text as _help,
     linear_schedule,
 )
 from qlearn.core import losses
 from qlearn.core.networks import QNetwork
+from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError, check_range
 from qlearn.replay import prioritized as per
 from qlearn.replay import uniform
@@ -130,17 +131,17 @@ class DQNState(NamedTuple):
     window: Any  # the last n_step transitions per env (None when n_step == 1)
 
 
-def make_network(config: DQNConfig, env: EnvInfo) -> QNetwork:
-    conv = config.torso == "conv" or (config.torso == "auto" and len(env.obs_shape) == 3)
+def make_network(config: DQNConfig, spec: EnvSpec) -> QNetwork:
+    conv = config.torso == "conv" or (config.torso == "auto" and len(spec.obs_shape) == 3)
     return QNetwork(
-        num_actions=env.num_actions,
+        num_actions=discrete_actions(spec, "dqn"),
         net_arch=config.net_arch,
         dueling=config.dueling,
         num_atoms=config.num_atoms if config.distributional else 1,
         layer_norm=config.layer_norm,
         conv=conv,
         torch_init=config.torch_init,
-        obs_ndim=len(env.obs_shape),
+        obs_ndim=len(spec.obs_shape),
     )
 
 
@@ -153,12 +154,12 @@ def training_rounds(config: DQNConfig, total_steps: int) -> int:
     return max(total_vec // config.train_freq - (first - 1) // config.train_freq, 0)
 
 
-def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int, hoist_target: bool = True) -> DeepAgent:
-    """Build the DQN agent for ``env``; ``total_steps`` (env steps per seed) sets the schedules.
+def make_dqn(config: DQNConfig, spec: EnvSpec, total_steps: int, hoist_target: bool = True) -> DeepAgent:
+    """Build the DQN agent for an env of ``spec``; ``total_steps`` (env steps per seed) sets the schedules.
 
     ``hoist_target=False`` runs the target net once per gradient step instead of once per round
     (uniform replay); the results agree to float rounding (tested), the default is faster."""
-    net = make_network(config, env)
+    net = make_network(config, spec)
     num_envs = config.num_envs
     support = jnp.linspace(config.v_min, config.v_max, config.num_atoms)
     clip = [optax.clip_by_global_norm(config.max_grad_norm)] if config.max_grad_norm > 0 else []
@@ -182,18 +183,18 @@ def make_dqn(config: DQNConfig, env: EnvInfo, total_steps: int, hoist_target: bo
         return jnp.sum(jax.nn.softmax(out, -1) * support, -1) if config.distributional else out
 
     def init(key):
-        example = env.example_obs()
+        example = spec.example_obs()
         params = net.init(key, example[None])
         item = ReplayItem(example, jnp.zeros((), jnp.int32), jnp.zeros(()), jnp.zeros(()), example)
         window = None
         if n > 1:
             window = Transition(
-                jnp.zeros((n, num_envs) + env.obs_shape, env.obs_dtype),
+                jnp.zeros((n, num_envs) + spec.obs_shape, spec.obs_dtype),
                 jnp.zeros((n, num_envs), jnp.int32),
                 jnp.zeros((n, num_envs)),
                 jnp.zeros((n, num_envs), bool),
                 jnp.zeros((n, num_envs), bool),
-                jnp.zeros((n, num_envs) + env.obs_shape, env.obs_dtype),
+                jnp.zeros((n, num_envs) + spec.obs_shape, spec.obs_dtype),
             )
         return DQNState(params, params, optimizer.init(params), replay.init(item, config.buffer_size), window)
 

@@ -17,16 +17,17 @@ import optax
 
 from qlearn.agents.deep.common import (
     DeepAgent,
-    EnvInfo,
     Transition,
     check_bool,
     check_net_arch,
+    discrete_actions,
     epsilon_greedy,
     help_text as _help,
     linear_schedule,
 )
 from qlearn.core import losses
 from qlearn.core.networks import QNetwork
+from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError, check_range
 
 
@@ -78,19 +79,19 @@ class PQNState(NamedTuple):
     rollout: Transition  # (num_steps, num_envs, ...)
 
 
-def make_network(config: PQNConfig, env: EnvInfo) -> QNetwork:
-    conv = config.torso == "conv" or (config.torso == "auto" and len(env.obs_shape) == 3)
+def make_network(config: PQNConfig, spec: EnvSpec) -> QNetwork:
+    conv = config.torso == "conv" or (config.torso == "auto" and len(spec.obs_shape) == 3)
     return QNetwork(
-        num_actions=env.num_actions,
+        num_actions=discrete_actions(spec, "pqn"),
         net_arch=config.net_arch,
         layer_norm=config.layer_norm,
         conv=conv,
-        obs_ndim=len(env.obs_shape),
+        obs_ndim=len(spec.obs_shape),
     )
 
 
-def make_pqn(config: PQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
-    net = make_network(config, env)
+def make_pqn(config: PQNConfig, spec: EnvSpec, total_steps: int) -> DeepAgent:
+    net = make_network(config, spec)
     E, T = config.num_envs, config.num_steps
     num_updates = max(total_steps // (E * T), 1)
     minibatch = E * T // config.num_minibatches
@@ -109,15 +110,15 @@ def make_pqn(config: PQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
         return net.apply(params, obs)
 
     def init(key):
-        example = env.example_obs()
+        example = spec.example_obs()
         params = net.init(key, example[None])
         rollout = Transition(
-            jnp.zeros((T, E) + env.obs_shape, env.obs_dtype),
+            jnp.zeros((T, E) + spec.obs_shape, spec.obs_dtype),
             jnp.zeros((T, E), jnp.int32),
             jnp.zeros((T, E)),
             jnp.zeros((T, E), bool),
             jnp.zeros((T, E), bool),
-            jnp.zeros((T, E) + env.obs_shape, env.obs_dtype),
+            jnp.zeros((T, E) + spec.obs_shape, spec.obs_dtype),
         )
         return PQNState(params, optimizer.init(params), rollout)
 
@@ -133,14 +134,14 @@ def make_pqn(config: PQNConfig, env: EnvInfo, total_steps: int) -> DeepAgent:
 
     def update(state: PQNState, key):
         ro = state.rollout
-        q_next = net.apply(state.params, ro.next_obs.reshape((T * E,) + env.obs_shape)).reshape(T, E, -1)
+        q_next = net.apply(state.params, ro.next_obs.reshape((T * E,) + spec.obs_shape)).reshape(T, E, -1)
         q_next_max = jnp.max(q_next, -1)
         discount = config.gamma * (1.0 - ro.terminated.astype(jnp.float32))
         continues = 1.0 - jnp.logical_or(ro.terminated, ro.truncated).astype(jnp.float32)
         targets = jax.vmap(losses.q_lambda_returns, (1, 1, 1, 1, None), 1)(
             ro.reward, discount, q_next_max, continues, config.q_lambda
         )
-        flat_obs = ro.obs.reshape((T * E,) + env.obs_shape)
+        flat_obs = ro.obs.reshape((T * E,) + spec.obs_shape)
         flat_action = ro.action.reshape(-1)
         flat_target = jax.lax.stop_gradient(targets.reshape(-1))
 
