@@ -8,11 +8,13 @@ run (env, algo and config are in its checkpoint.json): DQN with 3-step prioritiz
 Polyak targets on gymnax CartPole, PQN on chain-jax, and 2-seed 2-step DQN on Gymnasium's
 CartPole through the host loop, at the fast tests' XLA level 0. ``expected.npz`` holds the final
 params and episode returns of the same runs uninterrupted, and the Q-values of the DQN run saved
-with ``run.save``. Resuming must give exactly those numbers.
+with ``run.save``. Resuming must give exactly those numbers, and so must the same runs trained
+afresh by today's code: the actor/learner split changed no number.
 """
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -36,12 +38,23 @@ def test_format_1_trainer_checkpoint_resumes_as_the_uninterrupted_run(name, expe
     shutil.copytree(FIXTURES / f"{name}_trainer", tmp_path / "ck")
     trainer = DeepTrainer.restore(tmp_path / "ck")
     assert trainer.chunk_index == 1
-    run = trainer.train()
+    _check(trainer.train(), name, expected)
+
+
+def _check(run, name, expected):
     leaves = jax.tree.leaves(run.params)
     assert len(leaves) == len([k for k in expected if k.startswith(f"{name}/params/")])
     for i, leaf in enumerate(leaves):
         np.testing.assert_array_equal(np.asarray(leaf), expected[f"{name}/params/{i}"], err_msg=f"{name} leaf {i}")
     np.testing.assert_array_equal(run.episode_returns, expected[f"{name}/returns"])
+
+
+@pytest.mark.parametrize("name", ["dqn_jax", "pqn_jax", "dqn_host"])
+def test_fresh_runs_equal_the_runs_before_the_split(name, expected):
+    meta = json.loads((FIXTURES / f"{name}_trainer" / "checkpoint.json").read_text())["meta"]
+    trainer = DeepTrainer(meta["env"], meta["algo"], steps=meta["steps"], seeds=meta["seeds"], seed=meta["seed"],
+                          chunk_steps=meta["chunk_steps"], **meta["config"])
+    _check(trainer.train(), name, expected)
 
 
 def test_format_1_saved_run_loads(expected):

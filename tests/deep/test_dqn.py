@@ -7,14 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from qlearn.agents.deep.common import Transition
 from qlearn.agents.deep.dqn import DQNConfig, ReplayItem, make_dqn
 from qlearn.agents.deep.pqn import PQNConfig
 from qlearn.agents.registry import get_algo
 from qlearn.envs.jax_envs import make_jax_env
 from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.errors import QLearnError
-from qlearn.replay import uniform
 from qlearn.train.deep import DeepTrainer, load_deep, make_jax_driver, train_deep
 
 # tiny settings so each compiled program stays small
@@ -161,7 +159,7 @@ def test_truncation_bootstraps_and_final_obs_is_stored():
     init, run = make_jax_driver(agent, env, params, 1)
     carry = init(jax.random.split(jax.random.PRNGKey(0), 1))
     carry, out = run(carry, jax.random.split(jax.random.PRNGKey(1), 1), 0, 0, 12)
-    st = jax.tree.map(lambda x: np.asarray(x[0]), carry.agent.buffer.storage)
+    st = jax.tree.map(lambda x: np.asarray(x[0]), carry.agent.replay.storage)
     done = np.asarray(out["done"][0, :, 0])
     ends = np.flatnonzero(done)
     assert len(ends) >= 1
@@ -186,32 +184,37 @@ def test_pqn_runs_and_seeds_differ():
 
 
 @pytest.mark.parametrize("extra", [dict(double=False), dict(double=True), dict(distributional=True, v_min=0.0, v_max=20.0)])
-def test_round_with_hoisted_target_pass_equals_per_step_targets(extra):
-    """A training round runs the target net once over all its batches (uniform replay); the
-    reference runs it per gradient step. Same indices, same updates: params agree to rounding."""
-    cfg = DQNConfig(learning_starts=0, train_freq=1, gradient_steps=16, batch_size=8, buffer_size=64, n_step=1,
-                    net_arch=(16, 16), target_update_interval=1000, **extra)
-    info = EnvSpec((3,), "float32", Discrete(2))
-    fast, slow = make_dqn(cfg, info, 1000), make_dqn(cfg, info, 1000, hoist_target=False)
-    state = fast.init(jax.random.PRNGKey(0))
-    rng = np.random.default_rng(0)
-    for t in range(40):  # fill the buffer (no training yet: gradient steps happen below)
-        tr = Transition(
-            jnp.asarray(rng.normal(size=(1, 3)), jnp.float32), jnp.asarray([t % 2], jnp.int32),
-            jnp.asarray([rng.normal()], jnp.float32), jnp.asarray([t % 7 == 0]), jnp.asarray([False]),
-            jnp.asarray(rng.normal(size=(1, 3)), jnp.float32),
-        )
-        item = ReplayItem(tr.obs, tr.action, tr.reward, 0.99 * (1.0 - tr.terminated.astype(jnp.float32)), tr.next_obs)
-        state = state._replace(buffer=uniform.add(state.buffer, item))
+def test_a_stack_of_minibatches_equals_one_update_per_minibatch(extra):
+    """The learner step on a (G, B) stack (uniform replay's round) runs the target net once over
+    all G·B next observations; G calls on one (B,) minibatch each (prioritized replay's round)
+    run it per step. Same batches, same updates: params and TD errors agree to rounding."""
+    cfg = DQNConfig(batch_size=8, n_step=1, net_arch=(16, 16), target_update_interval=1000, **extra)
+    learner = make_dqn(cfg, EnvSpec((3,), "float32", Discrete(2)), 1000).learner
+    state = learner.init(jax.random.PRNGKey(0))
     # move the target away from the online net so that using the wrong one would show
     state = state._replace(target_params=jax.tree.map(lambda x: x * 0.5, state.target_params))
-    key = jax.random.PRNGKey(3)
-    a, ma = jax.jit(fast.observe)(state, tr, key, jnp.int32(100))
-    b, mb = jax.jit(slow.observe)(state, tr, key, jnp.int32(100))
-    assert float(ma["trained"]) == 1.0
+    rng = np.random.default_rng(0)
+    G, B = 16, 8
+    batch = ReplayItem(
+        jnp.asarray(rng.normal(size=(G, B, 3)), jnp.float32), jnp.asarray(rng.integers(0, 2, (G, B)), jnp.int32),
+        jnp.asarray(rng.normal(size=(G, B)), jnp.float32), jnp.asarray(0.99 * (rng.random((G, B)) > 0.15), jnp.float32),
+        jnp.asarray(rng.normal(size=(G, B, 3)), jnp.float32),
+    )
+    key, step = jax.random.PRNGKey(3), jnp.int32(100)
+    a, td_a, ma = jax.jit(learner.update)(state, batch, jnp.ones((G, B)), key, step)
+
+    def per_minibatch(state):
+        def one(s, mb):
+            s, td, m = learner.update(s, mb, jnp.ones((B,)), key, step)
+            return s, (td, m["loss"])
+        return jax.lax.scan(one, state, batch)
+
+    b, (td_b, loss_b) = jax.jit(per_minibatch)(state)
     for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(float(ma["loss"]), float(mb["loss"]), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(td_a), np.asarray(td_b), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(float(ma["loss"]), float(jnp.mean(loss_b)), rtol=1e-5)
+    assert td_a.shape[:2] == (G, B)
     assert not np.allclose(np.asarray(jax.tree.leaves(a.params)[0]), np.asarray(jax.tree.leaves(state.params)[0]))
 
 
@@ -230,6 +233,6 @@ def test_training_rounds_counts_what_a_run_does(kw):
     trainer = DeepTrainer("CartPole-v1", "dqn", steps=steps, seed=0, chunk_steps=steps, gradient_steps=2,
                           net_arch=(8,), buffer_size=1000, batch_size=8, **kw)
     trainer.train()
-    counts = [x for x in jax.tree.leaves(trainer.carry.agent.opt_state) if jnp.issubdtype(x.dtype, jnp.integer)]
+    counts = [x for x in jax.tree.leaves(trainer.carry.agent.learner.opt_state) if jnp.issubdtype(x.dtype, jnp.integer)]
     expected = training_rounds(trainer.config, trainer.total_vec_steps * trainer.num_envs) * 2
     assert expected > 0 and counts and all(int(np.asarray(c).reshape(-1)[0]) == expected for c in counts), (expected, counts)

@@ -1,15 +1,18 @@
 """DQN's gradient step computed by hand: a 2-2-2 ReLU network with known weights, a separate
-target net, a replay buffer of known transitions, and two training rounds (one gradient step of
-a batch of 3 each) compared with a NumPy re-derivation of the target, the Huber/MSE loss, the
-back-propagated gradient, global-norm clipping, Adam's first two steps and, for prioritized
-replay, the importance weights and the new priorities.
+target net, known transitions, and two gradient steps on batches of 3, compared with a NumPy
+re-derivation of the target, the Huber/MSE loss, the back-propagated gradient, global-norm
+clipping, Adam's first two steps and, for prioritized replay, the importance weights and the
+new priorities.
 
-The batch is drawn at random (uniformly, or stratified by priority) and we do not rely on how
-the agent derives its sampling keys: every multiset of buffer slots the batch could be is
-worked out, the one whose loss equals the reported loss is the batch (the candidates' losses
-are checked to be distinct), and the new parameters must then equal that batch's by-hand update.
-A wrong target, loss, gradient sign or weighting matches no candidate, or matches one whose
-parameters differ.
+``test_learner_step_by_hand`` gives DQN's learner step (``learner.update``) hand-made batches
+and weights. ``test_composed_round_by_hand`` goes through the driver's composition
+(``deep_step.observe``: the actor's item into the buffer, then sample → update → new
+priorities): the batch is drawn at random (uniformly, or stratified by priority) and we do not
+rely on how the driver derives its sampling keys: every multiset of buffer slots the batch could
+be is worked out, the one whose loss equals the reported loss is the batch (the candidates'
+losses are checked to be distinct), and the new parameters must then equal that batch's by-hand
+update. A wrong target, loss, gradient sign or weighting matches no candidate, or matches one
+whose parameters differ.
 """
 
 from __future__ import annotations
@@ -21,11 +24,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from qlearn.agents.deep.common import Transition
+from qlearn.agents.deep.protocol import Transition
 from qlearn.agents.deep.dqn import DQNConfig, ReplayItem, make_dqn
 from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.replay import prioritized as per
 from qlearn.replay import uniform
+from qlearn.train import deep_step
 
 GAMMA = 0.9
 LR = 0.01
@@ -153,29 +157,79 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(CASES))
-def test_two_gradient_steps_by_hand(case):
-    opts = CASES[case]
+def make_agent(opts):
     config = DQNConfig(
         learning_rate=LR, buffer_size=8, learning_starts=0, batch_size=3, train_freq=1, gradient_steps=1,
         target_update_interval=1000, gamma=GAMMA, net_arch=(2,), layer_norm=False, n_step=1, lr_linear_decay=False,
         prioritized_alpha=ALPHA, prioritized_beta0=BETA0, prioritized_eps=PER_EPS, **opts,
     )
-    agent = make_dqn(config, EnvSpec((2,), "float32", Discrete(2)), TOTAL_STEPS)
-    state = agent.init(jax.random.PRNGKey(0))
+    return make_dqn(config, EnvSpec((2,), "float32", Discrete(2)), TOTAL_STEPS)
+
+
+def known_learner(agent):
+    state = agent.learner.init(jax.random.PRNGKey(0))
     assert jax.tree.structure(state.params) == jax.tree.structure(to_flax(ONLINE))
-    state = state._replace(params=to_flax(ONLINE), target_params=to_flax(TARGET))
+    return state._replace(params=to_flax(ONLINE), target_params=to_flax(TARGET))
+
+
+def check_learner(state, online, t):
+    got = from_flax(state.params)
+    for k in online:
+        np.testing.assert_allclose(got[k], online[k], rtol=1e-5, atol=1e-6, err_msg=f"step {t} {k}")
+    # the target net did not move (no sync at these steps), the optimiser counted one step
+    for k, x in from_flax(state.target_params).items():
+        np.testing.assert_array_equal(x, np.asarray(TARGET[k], np.float32))
+    counts = [x for x in jax.tree.leaves(state.opt_state) if jnp.issubdtype(x.dtype, jnp.integer)]
+    assert counts and all(int(c) == t for c in counts)
+
+
+# two hand-made batches (slot indices into TRANSITIONS, with a repeat) and their IS weights
+BATCHES = [((0, 1, 2), (1.0, 0.5, 0.8)), ((3, 2, 2), (0.3, 1.0, 1.0))]
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_learner_step_by_hand(case):
+    """Two calls of the learner step on given batches and weights (weights 1 without
+    prioritized replay, whose weights the learner takes as given): new params, Adam's state and
+    the returned TD errors (the new priorities) equal the NumPy update."""
+    opts = CASES[case]
+    agent = make_agent(opts)
+    state = known_learner(agent)
+    update = jax.jit(agent.learner.update)
+    online = {k: v.copy() for k, v in ONLINE.items()}
+    m = {k: np.zeros_like(v) for k, v in online.items()}
+    v = {k: np.zeros_like(x) for k, x in online.items()}
+    for t, (batch, weights) in enumerate(BATCHES, start=1):
+        w = np.asarray(weights) if opts["prioritized"] else np.ones(3)
+        state, td, metrics = update(state, item_batch([TRANSITIONS[i] for i in batch]), jnp.asarray(w, jnp.float32),
+                                    jax.random.PRNGKey(t), jnp.int32(5))
+        value, grads, td_hand = by_hand(online, TARGET, TRANSITIONS, batch, w, opts["double"], opts["loss"])
+        np.testing.assert_allclose(float(metrics["loss"]), value, rtol=1e-5)
+        np.testing.assert_allclose(np.asarray(td), td_hand, rtol=1e-5, atol=1e-6)
+        _, _, q = forward(online, np.array([TRANSITIONS[i][0] for i in batch]))
+        np.testing.assert_allclose(float(metrics["q_mean"]), q.mean(), rtol=1e-5)
+        if opts["max_grad_norm"] > 0:  # the clip is active
+            assert np.sqrt(sum(np.sum(x**2) for x in grads.values())) > opts["max_grad_norm"]
+        online, m, v = adam(online, clip_by_global_norm(grads, opts["max_grad_norm"]), m, v, t)
+        check_learner(state, online, t)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_composed_round_by_hand(case):
+    opts = CASES[case]
+    agent = make_agent(opts)
+    state = deep_step.init_state(agent, jax.random.PRNGKey(0))._replace(learner=known_learner(agent))
     prefill = item_batch(TRANSITIONS[:PREFILL])
     priorities = None
     if opts["prioritized"]:
-        buf = per.add(state.buffer, prefill, ALPHA)
+        buf = per.add(state.replay, prefill, ALPHA)
         buf = per.update_priorities(buf, jnp.arange(PREFILL), jnp.asarray(PRIORITIES), ALPHA, PER_EPS)
-        state = state._replace(buffer=buf)
+        state = state._replace(replay=buf)
         priorities = [p + PER_EPS for p in PRIORITIES]
         max_priority = max(1.0, max(priorities))
     else:
-        state = state._replace(buffer=uniform.add(state.buffer, prefill))
-    observe = jax.jit(agent.observe)
+        state = state._replace(replay=uniform.add(state.replay, prefill))
+    observe = jax.jit(lambda s, tr, key, step: deep_step.observe(agent, s, tr, key, step))
 
     online = {k: v.copy() for k, v in ONLINE.items()}
     m = {k: np.zeros_like(v) for k, v in online.items()}
@@ -207,21 +261,14 @@ def test_two_gradient_steps_by_hand(case):
         if opts["max_grad_norm"] > 0:  # the clip is active (and, in round 2, changes Adam's step)
             assert np.sqrt(sum(np.sum(x**2) for x in grads.values())) > opts["max_grad_norm"]
         online, m, v = adam(online, clip_by_global_norm(grads, opts["max_grad_norm"]), m, v, t)
-        got = from_flax(state.params)
-        for k in online:
-            np.testing.assert_allclose(got[k], online[k], rtol=1e-5, atol=1e-6, err_msg=f"{case} round {t} {k}")
-        # the target net did not move (no sync at these steps), the optimiser counted one step
-        for k, x in from_flax(state.target_params).items():
-            np.testing.assert_array_equal(x, np.asarray(TARGET[k], np.float32))
-        counts = [x for x in jax.tree.leaves(state.opt_state) if jnp.issubdtype(x.dtype, jnp.integer)]
-        assert counts and all(int(c) == t for c in counts)
+        check_learner(state.learner, online, t)
         if priorities is not None:  # the batch's items get |δ| + ε, the others keep theirs
             for i, d in zip(batch, td):
                 priorities[i] = abs(d) + PER_EPS
             max_priority = max(max_priority, max(abs(td) + PER_EPS))
-            leaves = np.asarray(state.buffer.tree)[state.buffer.tree.shape[0] // 2:][:n_items]
+            leaves = np.asarray(state.replay.tree)[state.replay.tree.shape[0] // 2:][:n_items]
             np.testing.assert_allclose(leaves, np.asarray(priorities) ** ALPHA, rtol=1e-5)
-            np.testing.assert_allclose(float(state.buffer.max_priority), max_priority, rtol=1e-6)
+            np.testing.assert_allclose(float(state.replay.max_priority), max_priority, rtol=1e-6)
 
 
 def test_the_cases_exercise_what_they_claim():
@@ -240,28 +287,36 @@ def test_the_cases_exercise_what_they_claim():
     assert np.all((pre > 0).any(0)) and np.all((pre < 0).any(0)) and np.all(np.abs(pre) > 1e-3)
 
 
-@pytest.mark.parametrize("tau", [1.0, 0.25])
-def test_target_net_follows_the_online_net_every_interval(tau):
+@pytest.mark.parametrize("tau,train_freq,interval", [(1.0, 1, 4), (0.25, 1, 4), (0.25, 3, 2)])
+def test_target_net_follows_the_online_net_every_interval(tau, train_freq, interval):
     """Every ``target_update_interval`` env steps the target moves to τ·online + (1-τ)·target
-    (τ = 1: a copy), before that step's training round; between those steps it stays put."""
+    (τ = 1: a copy), before that step's training round; between those steps it stays put. The
+    learner applies the updates that are due at the start of each round (the online net does not
+    move between rounds), so at every round its target is exactly that schedule's; with
+    ``train_freq`` 3 and an interval of 2 most updates fall between rounds (after env steps 2, 4,
+    8; rounds after 3, 6, 9)."""
     config = DQNConfig(
-        learning_rate=LR, buffer_size=8, learning_starts=0, batch_size=3, train_freq=1, gradient_steps=1,
-        target_update_interval=4, tau=tau, gamma=GAMMA, net_arch=(2,), layer_norm=False, n_step=1,
+        learning_rate=LR, buffer_size=8, learning_starts=0, batch_size=3, train_freq=train_freq, gradient_steps=1,
+        target_update_interval=interval, tau=tau, gamma=GAMMA, net_arch=(2,), layer_norm=False, n_step=1,
         lr_linear_decay=False,
     )
     agent = make_dqn(config, EnvSpec((2,), "float32", Discrete(2)), TOTAL_STEPS)
-    state = agent.init(jax.random.PRNGKey(0))
-    state = state._replace(params=to_flax(ONLINE), target_params=to_flax(TARGET),
-                           buffer=uniform.add(state.buffer, item_batch(TRANSITIONS[:PREFILL])))
-    observe = jax.jit(agent.observe)
+    state = deep_step.init_state(agent, jax.random.PRNGKey(0))
+    state = state._replace(learner=known_learner(agent), replay=uniform.add(state.replay, item_batch(TRANSITIONS[:PREFILL])))
+    observe = jax.jit(lambda s, tr, key, step: deep_step.observe(agent, s, tr, key, step))
     target = {k: np.asarray(x, np.float32).astype(np.float64) for k, x in TARGET.items()}
-    for step in range(8):
-        before = from_flax(state.params)
-        state, metrics = observe(state, transition(TRANSITIONS[3 + step % 2]), jax.random.PRNGKey(step), jnp.int32(step))
-        assert float(metrics["trained"]) == 1.0 and not np.allclose(from_flax(state.params)["W2"], before["W2"])
-        if (step + 1) % 4 == 0:  # env steps 4 and 8
+    rounds = 0
+    for step in range(9):
+        before = from_flax(state.learner.params)
+        if (step + 1) % interval == 0:  # the schedule: an update after env steps interval, 2·interval, ...
             target = {k: tau * before[k] + (1 - tau) * target[k] for k in target}
-        got = from_flax(state.target_params)
-        for k in target:
-            np.testing.assert_allclose(got[k], target[k], rtol=1e-6, atol=1e-7, err_msg=f"step {step} {k}")
-    assert not np.allclose(target["W1"], TARGET["W1"])  # it did move
+        state, metrics = observe(state, transition(TRANSITIONS[3 + step % 2]), jax.random.PRNGKey(step), jnp.int32(step))
+        trained = (step + 1) % train_freq == 0
+        assert float(metrics["trained"]) == trained
+        assert np.allclose(from_flax(state.learner.params)["W2"], before["W2"]) != trained
+        if trained:
+            rounds += 1
+            got = from_flax(state.learner.target_params)
+            for k in target:
+                np.testing.assert_allclose(got[k], target[k], rtol=1e-6, atol=1e-7, err_msg=f"step {step} {k}")
+    assert rounds == 9 // train_freq and not np.allclose(target["W1"], TARGET["W1"])  # it did move

@@ -36,7 +36,7 @@ HOST = dict(net_arch=(8,), buffer_size=64, learning_starts=10**6, chunk_steps=10
 
 
 def _storage(trainer):
-    return jax.tree.map(lambda x: np.asarray(x[0]), trainer.carry.agent.buffer.storage)
+    return jax.tree.map(lambda x: np.asarray(x[0]), trainer.carry.agent.replay.storage)
 
 
 def test_termination_stores_final_obs_and_no_bootstrap():

@@ -13,6 +13,7 @@ All functions are pure and jittable.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -20,6 +21,7 @@ import jax.numpy as jnp
 
 from qlearn.core.losses import importance_weights
 from qlearn.replay import uniform
+from qlearn.replay.bundle import Replay
 
 
 class PrioritizedState(NamedTuple):
@@ -112,3 +114,23 @@ def update_priorities(
     p = jnp.abs(td_errors).astype(jnp.float32) + eps
     tree = _set_leaves(state.tree, indices, p**alpha)
     return state._replace(tree=tree, max_priority=jnp.maximum(state.max_priority, jnp.max(p)))
+
+
+def make(example_item: Any, capacity: int, batch_size: int, gradient_steps: int, alpha: float,
+         beta: Callable[[jax.Array], jax.Array], eps: float) -> Replay:
+    """The prioritized buffer as a :class:`~qlearn.replay.bundle.Replay`: one draw of
+    ``batch_size`` per gradient step (``gradient_steps`` per round), β = ``beta(step)`` at the
+    vector step of the round, new items at the largest priority so far."""
+
+    def sample_batch(state, key, step):
+        return sample(state, key, batch_size, beta(step))
+
+    return Replay(
+        init=lambda: init(example_item, capacity),
+        add=lambda state, items, valid: add(state, items, alpha, valid),
+        sample=sample_batch,
+        update_priorities=lambda state, idx, td: update_priorities(state, idx, td, alpha, eps),
+        priorities=lambda state: (state.tree, state.max_priority),
+        with_priorities=lambda state, p: state._replace(tree=p[0], max_priority=p[1]),
+        draws=gradient_steps,
+    )

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from qlearn.errors import check_range
+from qlearn.replay.bundle import Replay, keep_priorities, no_priorities
 
 
 class UniformState(NamedTuple):
@@ -82,3 +83,23 @@ def sample(state: UniformState, key: jax.Array, batch_size: int) -> tuple[Any, j
     """``batch_size`` items drawn uniformly with replacement, and their slot indices."""
     idx = sample_indices(state, key, batch_size)
     return gather(state, idx), idx
+
+
+def make(example_item: Any, capacity: int, round_shape: tuple[int, int]) -> Replay:
+    """The uniform buffer as a :class:`~qlearn.replay.bundle.Replay`: one draw per training round
+    of ``round_shape`` = (gradient steps, batch size) items, all with weight 1."""
+    capacity = check_range("buffer_size", capacity, 1, integer=True)
+
+    def sample_round(state, key, step):
+        idx = sample_indices(state, key, round_shape)
+        return gather(state, idx), idx, jnp.ones(round_shape)
+
+    return Replay(
+        init=lambda: init(example_item, capacity),
+        add=add,
+        sample=sample_round,
+        update_priorities=keep_priorities,
+        priorities=no_priorities,
+        with_priorities=keep_priorities,
+        draws=1,
+    )

@@ -26,15 +26,21 @@ import jax.numpy as jnp
 import numpy as np
 
 from qlearn.agents.deep import DEEP
-from qlearn.agents.deep.common import DeepAgent, Transition, config_dict
+from qlearn.agents.deep.common import config_dict
+from qlearn.agents.deep.protocol import DeepAgent, Transition
 from qlearn.agents.registry import get_algo
 from qlearn.backend import prepare_for_deep, seed_devices
 from qlearn.envs import jax_envs
 from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.errors import QLearnError, check_range, unknown_name
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
+from qlearn.train import deep_step
 
 DEFAULT_CHUNK_STEPS = 10_000
+# 2: the agent state is (actor, learner, replay) (deep_step.AgentState); 1: one agent state with
+# params, target params, optimizer state, buffer and window or rollout (read, converted by the
+# agent's upgrade_v1)
+DEEP_FORMAT = 2
 
 # XLA options for every program the deep drivers compile (e.g. the fast tests set
 # {"xla_backend_optimization_level": 0}: tiny runs are dominated by compile time).
@@ -120,17 +126,14 @@ class DriverCarry(NamedTuple):
     episode_length: jax.Array  # (num_envs,)
 
 
-def _chunk_summary(outs: dict, agent: DeepAgent, step_end: jax.Array, num_envs: int, params) -> dict:
-    trained = outs["trained"]
-    count = jnp.sum(trained)
-    mean = lambda x: jnp.where(count > 0, jnp.sum(x * trained) / jnp.maximum(count, 1), jnp.nan)  # noqa: E731
-    finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+def _chunk_summary(outs: dict, agent: DeepAgent, step_end: jax.Array, params) -> dict:
+    metrics = outs["metrics"]
+    trained = metrics.pop("trained")
     return {
-        "loss": mean(outs["loss"]),
-        "q_mean": mean(outs["q_mean"]),
-        "gradient_rounds": count,
-        "epsilon": agent.epsilon(step_end * num_envs),
-        "finite": jnp.logical_and(finite, jnp.all(jnp.isfinite(outs["loss"]))),
+        "learner": deep_step.chunk_means(metrics, trained),
+        "exploration": agent.actor.exploration(step_end),
+        "gradient_rounds": jnp.sum(trained),
+        "finite": jnp.logical_and(deep_step.all_finite(params), deep_step.all_finite(metrics)),
         "done": outs["done"],
         "episode_return": outs["episode_return"],
         "episode_length": outs["episode_length"],
@@ -146,24 +149,25 @@ def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int, 
         k_agent, k_env = jax.random.split(key)
         obs, env_state = jax.vmap(env.reset, (0, None))(jax.random.split(k_env, num_envs), env_params)
         zeros = jnp.zeros((num_envs,), jnp.float32)
-        return DriverCarry(agent.init(k_agent), env_state, obs, zeros, jnp.zeros((num_envs,), jnp.int32))
+        state = deep_step.init_state(agent, k_agent)
+        return DriverCarry(state, env_state, obs, zeros, jnp.zeros((num_envs,), jnp.int32))
 
     def chunk_one(carry: DriverCarry, run_key, chunk_index, start_step, length):
         keys = jax.random.split(jax.random.fold_in(run_key, chunk_index), (length, 3))
 
         def body(c: DriverCarry, xs):
             k, step = xs
-            action = agent.act(c.agent, c.obs, k[0], step)
+            action, agent_state = deep_step.act(agent, c.agent, c.obs, k[0], step)
             obs, env_state, reward, terminated, truncated, info = jax.vmap(env.step, (0, 0, 0, None))(
                 jax.random.split(k[1], num_envs), c.env_state, action, env_params
             )
             reward = reward.astype(jnp.float32)
             tr = Transition(c.obs, action, reward, terminated, truncated, info["final_observation"])
-            agent_state, metrics = agent.observe(c.agent, tr, k[2], step)
+            agent_state, metrics = deep_step.observe(agent, agent_state, tr, k[2], step)
             done = jnp.logical_or(terminated, truncated)
             ret = c.episode_return + reward
             length_ = c.episode_length + 1
-            out = dict(metrics, done=done, episode_return=ret, episode_length=length_)
+            out = dict(metrics=metrics, done=done, episode_return=ret, episode_length=length_)
             new = DriverCarry(
                 agent_state, env_state, obs, jnp.where(done, 0.0, ret), jnp.where(done, 0, length_)
             )
@@ -171,7 +175,8 @@ def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int, 
 
         steps = start_step + jnp.arange(length)
         carry, outs = jax.lax.scan(body, carry, (keys, steps))
-        return carry, _chunk_summary(outs, agent, start_step + length, num_envs, agent.params(carry.agent))
+        params = agent.learner.actor_params(carry.agent.learner)
+        return carry, _chunk_summary(outs, agent, start_step + length, params)
 
     if single_seed:  # no seed axis inside the program (plain matmuls instead of batched ones)
         add = lambda tree: jax.tree.map(lambda x: x[None], tree)  # noqa: E731
@@ -214,7 +219,7 @@ def make_greedy_evaluator(agent: DeepAgent, env: Any, env_params: Any, max_steps
 
         def body(c, k):
             obs, state, ret, alive = c
-            action = jnp.argmax(agent.q_values(params, obs[None])[0]).astype(jnp.int32)
+            action = agent.greedy_action(params, obs[None])[0]
             obs, state, reward, terminated, truncated, _ = env.step(k, state, action, env_params)
             ret = ret + jnp.where(alive, reward, 0.0)
             alive = jnp.logical_and(alive, jnp.logical_not(jnp.logical_or(terminated, truncated)))
@@ -241,7 +246,7 @@ _derive_keys = jit_once(_derive_keys_impl, static_argnums=1)
 
 
 _DRIVER_CACHE: dict = {}
-_Q_CACHE: dict = {}
+_OBS_CACHE: dict = {}
 _EVAL_CACHE: dict = {}
 _DRIVER_CACHE_SIZE = 8
 
@@ -422,16 +427,18 @@ class DeepTrainer:
             chunk_returns.append(self._returns[s][-1])
         self.wall_seconds += time.perf_counter() - start
         all_returns = np.concatenate(chunk_returns) if chunk_returns else np.zeros(0)
+        # whatever the learner reports (mean over the chunk's rounds, then over seeds), the
+        # actor's schedules, the episodes; per seed too
+        learned = {k: np.asarray(v) for k, v in summary["learner"].items()}
         metrics = {
             "chunk": self.chunk_index,  # 1-based, as the tabular trainer and the CLI count
             "step": self.step,
-            "loss": _float(np.nanmean(summary["loss"])) if np.any(np.isfinite(summary["loss"])) else None,
-            "q_mean": _float(np.nanmean(summary["q_mean"])) if np.any(np.isfinite(summary["q_mean"])) else None,
-            "epsilon": _float(np.mean(summary["epsilon"])),
+            **{k: _float(np.nanmean(v)) if np.any(np.isfinite(v)) else None for k, v in learned.items()},
+            **{k: _float(np.mean(v)) for k, v in summary["exploration"].items()},
             "episodes": int(all_returns.size),
             "return_mean": _float(all_returns.mean()) if all_returns.size else None,
             "return_per_seed": [_float(r.mean()) if r.size else None for r in chunk_returns],
-            "loss_per_seed": [_float(x) for x in summary["loss"]],
+            **{f"{k}_per_seed": [_float(x) for x in v] for k, v in learned.items()},
             "wall_seconds": self.wall_seconds,
         }
         self.metrics.append(metrics)
@@ -472,7 +479,7 @@ class DeepTrainer:
 
     def result(self) -> DeepRun:
         R, L, counts = self.episode_arrays()
-        params = jax.device_get(self.agent.params(self.carry.agent))
+        params = jax.device_get(self.agent.learner.actor_params(self.carry.agent.learner))
         return DeepRun(
             algo=self.algo,
             config=config_dict(self.config),
@@ -495,6 +502,7 @@ class DeepTrainer:
         return {
             "kind": "deep",
             "content": "trainer",
+            "deep_format": DEEP_FORMAT,
             "algo": self.algo,
             "config": config_dict(self.config),
             "env": self.env.name,
@@ -541,6 +549,9 @@ class DeepTrainer:
             env, meta["algo"], steps=meta["steps"], seeds=meta["seeds"], seed=meta["seed"],
             callback=callback, chunk_steps=meta["chunk_steps"], **hp,
         )
+        if meta.get("deep_format", 1) == 1 and trainer.agent.upgrade_v1 is not None:
+            prefix = "carry/agent/" if trainer.host is None else "carry/"
+            arrays = trainer.agent.upgrade_v1(dict(arrays), prefix, int(meta["vec_step"]))
         if trainer.host is None:
             trainer.carry = jax.tree.map(jnp.asarray, unflatten_tree(trainer.carry, arrays, "carry/"))
         else:
@@ -614,8 +625,9 @@ class DeepRun:
         seed_index = check_range("seed_index", seed_index, 0, self.seeds - 1, integer=True)
         return jax.tree.map(lambda x: x[seed_index], self.params)
 
-    def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
-        """Q-values for one observation (actions,) or a batch (batch, actions)."""
+    def _on_obs(self, name: str, obs: Any, seed_index: int) -> np.ndarray:
+        """The agent's jitted function ``name`` (greedy_action, q_values) on one observation or a
+        batch of them."""
         obs = np.asarray(obs, dtype=self.env_spec.obs_dtype)
         shape = self.env_spec.obs_shape
         if obs.shape == shape:
@@ -627,19 +639,26 @@ class DeepRun:
             raise QLearnError(
                 f"obs must have shape {shape} or (batch, {', '.join(map(str, shape))}), got {obs.shape}."
             )
-        key = (self.algo, make_config(self.algo, self.config), self.env_spec, _options_key())
-        if key not in _Q_CACHE:
-            if len(_Q_CACHE) >= _DRIVER_CACHE_SIZE:
-                _Q_CACHE.pop(next(iter(_Q_CACHE)))
-            _Q_CACHE[key] = jit(self._agent().q_values)
-        q = np.asarray(_Q_CACHE[key](self._seed_params(seed_index), obs))
-        return q[0] if single else q
+        fun = getattr(self._agent(), name)
+        if fun is None:
+            raise QLearnError(f"{self.algo} has no Q-values to show; use predict(obs) for its actions.")
+        key = (name, self.algo, make_config(self.algo, self.config), self.env_spec, _options_key())
+        if key not in _OBS_CACHE:
+            if len(_OBS_CACHE) >= _DRIVER_CACHE_SIZE:
+                _OBS_CACHE.pop(next(iter(_OBS_CACHE)))
+            _OBS_CACHE[key] = jit(fun)
+        out = np.asarray(_OBS_CACHE[key](self._seed_params(seed_index), obs))
+        return out[0] if single else out
+
+    def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
+        """Q-values for one observation (actions,) or a batch (batch, actions)."""
+        return self._on_obs("q_values", obs, seed_index)
 
     def predict(self, obs: Any, seed_index: int = 0) -> Any:
-        """Greedy action for one observation (an int) or a batch (an int array)."""
-        q = self.q_values(obs, seed_index)
-        a = np.argmax(q, axis=-1)
-        return int(a) if a.ndim == 0 else a
+        """The agent's greedy action for one observation or a batch (an int, or an int array, for
+        Discrete actions)."""
+        a = self._on_obs("greedy_action", obs, seed_index)
+        return int(a) if a.ndim == 0 and np.issubdtype(a.dtype, np.integer) else a
 
     # -- evaluation ----------------------------------------------------------------------------
     def evaluate(self, episodes: int | None = None, seed: int | None = None) -> np.ndarray:
@@ -651,6 +670,7 @@ class DeepRun:
         meta = {
             "kind": "deep",
             "content": "run",
+            "deep_format": DEEP_FORMAT,
             "algo": self.algo,
             "config": self.config,
             "env": self.env,
@@ -685,7 +705,7 @@ def load_deep(directory, env: Any = None) -> DeepRun:
     )
     agent = run._agent()
     keys = jax.ShapeDtypeStruct((run.seeds, 2), jnp.uint32)
-    template = jax.eval_shape(jax.vmap(lambda k: agent.params(agent.init(k))), keys)  # structure only
+    template = jax.eval_shape(jax.vmap(lambda k: agent.learner.actor_params(agent.learner.init(k))), keys)  # structure only
     run.params = unflatten_tree(template, arrays, "params/")
     if env is not None:
         run._env_handle = resolve_env(env)

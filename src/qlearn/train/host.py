@@ -7,8 +7,9 @@ the first observation of the next episode and puts the true final observation in
 (so every step is a real transition, as in the jitted driver), and keep ``terminated`` (no
 bootstrap) apart from ``truncated`` (a time limit: bootstrap from the final observation).
 
-One jitted call per vector step first lets the agent observe the transition just made, then
-picks the next actions, for every seed at once (``vmap``).
+One jitted call per vector step first lets the agent observe the transition just made (its
+actor's items into the replay buffer, a training round when it is time: ``deep_step.observe``,
+as in the jitted driver), then picks the next actions, for every seed at once (``vmap``).
 
 Resume. A Gymnasium env cannot be saved in general (no pickle in qlearn's checkpoints), so the
 driver logs every action it sends. A checkpoint keeps that log with the current observations;
@@ -30,9 +31,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qlearn.agents.deep.common import DeepAgent, Transition
+from qlearn.agents.deep.protocol import DeepAgent, Transition
 from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError
+from qlearn.train import deep_step
 
 MAX_EVAL_STEPS = 100_000
 
@@ -88,31 +90,30 @@ class HostDriver:
 
         def act_one(state, obs, run_key, chunk_index, t, step):
             k_act = jax.random.split(_step_key(run_key, chunk_index, t))[0]
-            return agent.act(state, obs, k_act, step)
+            return deep_step.act(agent, state, obs, k_act, step)
 
         def observe_act_one(state, tr, next_obs, acc, run_key, chunk_index, t, step):
             k_obs = jax.random.split(_step_key(run_key, chunk_index, t))[1]
-            state, m = agent.observe(state, tr, k_obs, step)
+            state, metrics = deep_step.observe(agent, state, tr, k_obs, step)
             k_act = jax.random.split(_step_key(run_key, chunk_index, t + 1))[0]
-            action = agent.act(state, next_obs, k_act, step + 1)
+            action, state = deep_step.act(agent, state, next_obs, k_act, step + 1)
+            trained = metrics.pop("trained")
             acc = {
-                "loss": acc["loss"] + m["loss"] * m["trained"],
-                "q_mean": acc["q_mean"] + m["q_mean"] * m["trained"],
-                "trained": acc["trained"] + m["trained"],
-                "finite": jnp.logical_and(acc["finite"], jnp.isfinite(m["loss"])),
+                "sums": {k: acc["sums"][k] + v * trained for k, v in metrics.items()},
+                "trained": acc["trained"] + trained,
+                "finite": jnp.logical_and(acc["finite"], deep_step.all_finite(metrics)),
             }
             return state, action, acc
 
         from qlearn.train.deep import jit, jit_once
 
-        self._init = jit_once(jax.vmap(agent.init))
+        self._init = jit_once(jax.vmap(lambda key: deep_step.init_state(agent, key)))
         self._act = jit(jax.vmap(act_one, in_axes=(0, 0, 0, None, None, None)))
         self._observe_act = jit(
             jax.vmap(observe_act_one, in_axes=(0, 0, 0, 0, 0, None, None, None)), donate_argnums=(0,)
         )
-        self._finite = jit(
-            jax.vmap(lambda p: jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)])))
-        )
+        self._finite = jit(jax.vmap(lambda state: deep_step.all_finite(agent.learner.actor_params(state.learner))))
+        self._metric_names = list(deep_step.metric_shapes(agent))
 
     def _shape(self, x: np.ndarray) -> np.ndarray:
         return x.reshape((self.seeds, self.num_envs) + x.shape[1:])
@@ -132,8 +133,9 @@ class HostDriver:
         rets = np.zeros((S, length, E), np.float32)
         lens = np.zeros((S, length, E), np.int64)
         zeros = jnp.zeros((S,))
-        acc = {"loss": zeros, "q_mean": zeros, "trained": zeros, "finite": jnp.ones((S,), bool)}
-        action = np.asarray(self._act(state, obs, run_keys, chunk_index, 0, start_step))
+        acc = {"sums": {k: zeros for k in self._metric_names}, "trained": zeros, "finite": jnp.ones((S,), bool)}
+        action, state = self._act(state, obs, run_keys, chunk_index, 0, start_step)
+        action = np.asarray(action)
         sent = np.zeros((length,) + self._action_shape, self._log_dtype)
         self._logged.append(sent)
         for t in range(length):
@@ -165,13 +167,12 @@ class HostDriver:
         acc = jax.device_get(acc)
         count = acc["trained"]
         with np.errstate(invalid="ignore", divide="ignore"):
-            loss = np.where(count > 0, acc["loss"] / np.maximum(count, 1), np.nan)
-            q_mean = np.where(count > 0, acc["q_mean"] / np.maximum(count, 1), np.nan)
-        finite = np.logical_and(acc["finite"], np.asarray(self._finite(self.agent.params(state))))
-        eps = float(self.agent.epsilon((start_step + length) * E))
+            learned = {k: np.where(count > 0, v / np.maximum(count, 1), np.nan) for k, v in acc["sums"].items()}
+        finite = np.logical_and(acc["finite"], np.asarray(self._finite(state)))
+        exploration = jax.device_get(self.agent.actor.exploration(start_step + length))
         summary = {
-            "loss": loss, "q_mean": q_mean, "gradient_rounds": count, "epsilon": np.full((S,), eps),
-            "finite": finite, "done": dones, "episode_return": rets, "episode_length": lens,
+            "learner": learned, "exploration": {k: np.full((S,), float(v)) for k, v in exploration.items()},
+            "gradient_rounds": count, "finite": finite, "done": dones, "episode_return": rets, "episode_length": lens,
         }
         return HostCarry(state, obs, ep_ret, ep_len), summary
 

@@ -1,8 +1,11 @@
-"""Deep Q-learning agents: DQN with its extensions as options, and PQN, in the deep family."""
+"""Deep Q-learning agents: DQN with its extensions as options, and PQN, in the deep family.
 
-from qlearn.agents.deep.common import DeepAgent, Transition
+Every deep agent follows one protocol (``protocol.py``): an actor step and a learner step, with
+the replay buffer outside both, so the same agent runs in the jitted driver and the host loop."""
+
 from qlearn.agents.deep.dqn import DQNConfig, make_dqn
 from qlearn.agents.deep.pqn import PQNConfig, make_pqn
+from qlearn.agents.deep.protocol import Actor, DeepAgent, Learner, Transition
 from qlearn.agents.registry import Family, register_algo, register_family
 
 DEEP = register_family(Family(
@@ -33,4 +36,4 @@ register_algo(
     make_pqn,
 )
 
-__all__ = ["DEEP", "DQNConfig", "DeepAgent", "PQNConfig", "Transition", "make_dqn", "make_pqn"]
+__all__ = ["DEEP", "Actor", "DQNConfig", "DeepAgent", "Learner", "PQNConfig", "Transition", "make_dqn", "make_pqn"]

@@ -1,46 +1,19 @@
-"""What every deep agent shares: the transition record, the agent bundle, config checks.
-
-A deep agent is a bundle of pure functions (:class:`DeepAgent`) used by both drivers — the
-jitted ``lax.scan`` driver for JAX envs and the Python host loop for Gymnasium envs
-(``qlearn.train.deep`` / ``qlearn.train.host``). ``step`` is always the index of the current
-*vector* step (each vector step moves ``num_envs`` envs once) and is passed unbatched, so
-``lax.cond`` on it stays a real branch under ``vmap`` over seeds.
-"""
+"""What the deep agents share besides their protocol (``protocol.py``): ε-greedy acting, linear
+schedules, the Q-network for an env spec, and Config checks."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
 from dataclasses import fields
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 
+from qlearn.core.networks import QNetwork
 from qlearn.envs.spec import Box, Discrete, EnvSpec
 from qlearn.errors import QLearnError, check_range
-
-
-class Transition(NamedTuple):
-    """One vector step of ``num_envs`` envs (leading axis = env)."""
-
-    obs: jax.Array
-    action: jax.Array
-    reward: jax.Array
-    terminated: jax.Array  # the episode ended in a terminal state: no bootstrap
-    truncated: jax.Array  # the episode was cut by a time limit: bootstrap from next_obs
-    next_obs: jax.Array  # the true next observation (before any autoreset)
-
-
-class DeepAgent(NamedTuple):
-    """The pure functions of one deep agent (all jittable; see the module docstring)."""
-
-    init: Callable[[jax.Array], Any]  # key -> agent state (one seed)
-    act: Callable[[Any, jax.Array, jax.Array, jax.Array], jax.Array]  # (state, obs, key, step) -> actions
-    observe: Callable[[Any, Transition, jax.Array, jax.Array], tuple[Any, dict]]  # -> (state, metrics)
-    q_values: Callable[[Any, jax.Array], jax.Array]  # (params, obs batch) -> (batch, actions)
-    params: Callable[[Any], Any]  # agent state -> online network params
-    epsilon: Callable[[jax.Array], jax.Array]  # step -> exploration rate
 
 
 def discrete_actions(spec: EnvSpec, algo: str) -> int:
@@ -53,6 +26,25 @@ def discrete_actions(spec: EnvSpec, algo: str) -> int:
     else:
         hint = f"flatten it into one Discrete({math.prod(space.nvec)}) space first"
     raise QLearnError(f"{algo} needs a Discrete action space; {spec.describe()} has {space}: {hint}.")
+
+
+def q_network(config: Any, spec: EnvSpec, algo: str, **head: Any) -> QNetwork:
+    """The Q-network of ``config`` (net_arch, layer_norm, torso) for ``spec``'s observations and
+    Discrete actions; ``head`` passes the head's options (dueling, atoms, initialisation)."""
+    conv = config.torso == "conv" or (config.torso == "auto" and len(spec.obs_shape) == 3)
+    return QNetwork(
+        num_actions=discrete_actions(spec, algo),
+        net_arch=config.net_arch,
+        layer_norm=config.layer_norm,
+        conv=conv,
+        obs_ndim=len(spec.obs_shape),
+        **head,
+    )
+
+
+def greedy(q_values: jax.Array) -> jax.Array:
+    """The greedy action of each row of ``q_values`` (batch, actions): the first maximum."""
+    return jnp.argmax(q_values, axis=-1).astype(jnp.int32)
 
 
 def help_text(text: str) -> dict:
@@ -73,10 +65,10 @@ def linear_schedule(start: float, end: float, duration: float) -> Callable[[jax.
 def epsilon_greedy(q: jax.Array, key: jax.Array, epsilon: jax.Array) -> jax.Array:
     """Per row of ``q`` (batch, actions): a uniform random action with probability ε, else argmax."""
     k_explore, k_action = jax.random.split(key)
-    greedy = jnp.argmax(q, axis=-1)
-    random = jax.random.randint(k_action, greedy.shape, 0, q.shape[-1])
-    explore = jax.random.uniform(k_explore, greedy.shape) < epsilon
-    return jnp.where(explore, random, greedy).astype(jnp.int32)
+    best = jnp.argmax(q, axis=-1)
+    random = jax.random.randint(k_action, best.shape, 0, q.shape[-1])
+    explore = jax.random.uniform(k_explore, best.shape) < epsilon
+    return jnp.where(explore, random, best).astype(jnp.int32)
 
 
 def check_net_arch(net_arch: Any) -> tuple[int, ...]:
@@ -109,8 +101,6 @@ def config_dict(config: Any) -> dict[str, Any]:
 
 
 __all__ = [
-    "DeepAgent",
-    "Transition",
     "check_bool",
     "check_choice",
     "check_net_arch",
@@ -118,5 +108,7 @@ __all__ = [
     "config_dict",
     "discrete_actions",
     "epsilon_greedy",
+    "greedy",
     "linear_schedule",
+    "q_network",
 ]

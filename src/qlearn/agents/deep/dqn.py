@@ -23,19 +23,20 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from qlearn.agents.deep.common import (
-    DeepAgent,
-    Transition,
     check_bool,
     check_choice,
     check_net_arch,
-    discrete_actions,
     epsilon_greedy,
+    greedy,
     help_text as _help,
     linear_schedule,
+    q_network,
 )
+from qlearn.agents.deep.protocol import Actor, DeepAgent, Learner, Transition, rename_prefixes
 from qlearn.core import losses
 from qlearn.core.networks import QNetwork
 from qlearn.envs.spec import EnvSpec
@@ -123,30 +124,24 @@ class ReplayItem(NamedTuple):
     next_obs: jax.Array  # the observation to bootstrap from
 
 
-class DQNState(NamedTuple):
+class ActorState(NamedTuple):
+    window: Any  # the last n_step transitions per env, (n_step, num_envs, ...) (None when n_step == 1)
+
+
+class LearnerState(NamedTuple):
     params: Any
     target_params: Any
     opt_state: Any
-    buffer: Any  # UniformState or PrioritizedState
-    window: Any  # the last n_step transitions per env (None when n_step == 1)
+    target_syncs: jax.Array  # target updates applied so far (int32), see ``sync_target``
 
 
 def make_network(config: DQNConfig, spec: EnvSpec) -> QNetwork:
-    conv = config.torso == "conv" or (config.torso == "auto" and len(spec.obs_shape) == 3)
-    return QNetwork(
-        num_actions=discrete_actions(spec, "dqn"),
-        net_arch=config.net_arch,
-        dueling=config.dueling,
-        num_atoms=config.num_atoms if config.distributional else 1,
-        layer_norm=config.layer_norm,
-        conv=conv,
-        torch_init=config.torch_init,
-        obs_ndim=len(spec.obs_shape),
-    )
+    return q_network(config, spec, "dqn", dueling=config.dueling, torch_init=config.torch_init,
+                     num_atoms=config.num_atoms if config.distributional else 1)
 
 
 def training_rounds(config: DQNConfig, total_steps: int) -> int:
-    """How many training rounds a run of ``total_steps`` env steps performs (see ``observe``):
+    """How many training rounds a run of ``total_steps`` env steps performs (see ``train_now``):
     one after every vector step k (1-based) that is a multiple of ``train_freq``, once more than
     ``learning_starts`` env steps and at least ``n_step`` vector steps are done."""
     total_vec = -(-total_steps // config.num_envs)
@@ -154,55 +149,96 @@ def training_rounds(config: DQNConfig, total_steps: int) -> int:
     return max(total_vec // config.train_freq - (first - 1) // config.train_freq, 0)
 
 
-def make_dqn(config: DQNConfig, spec: EnvSpec, total_steps: int, hoist_target: bool = True) -> DeepAgent:
-    """Build the DQN agent for an env of ``spec``; ``total_steps`` (env steps per seed) sets the schedules.
-
-    ``hoist_target=False`` runs the target net once per gradient step instead of once per round
-    (uniform replay); the results agree to float rounding (tested), the default is faster."""
+def make_dqn(config: DQNConfig, spec: EnvSpec, total_steps: int) -> DeepAgent:
+    """Build the DQN agent for an env of ``spec``; ``total_steps`` (env steps per seed) sets the schedules."""
     net = make_network(config, spec)
-    num_envs = config.num_envs
-    support = jnp.linspace(config.v_min, config.v_max, config.num_atoms)
+    num_envs, n = config.num_envs, config.n_step
+    epsilon = linear_schedule(
+        config.exploration_initial_eps, config.exploration_final_eps, config.exploration_fraction * total_steps
+    )
+    atoms = jnp.linspace(config.v_min, config.v_max, config.num_atoms)  # C51's support
+    example = spec.example_obs()
+    item = ReplayItem(example, jnp.zeros((), jnp.int32), jnp.zeros(()), jnp.zeros(()), example)
+    if config.prioritized:
+        beta = linear_schedule(config.prioritized_beta0, 1.0, total_steps)
+        replay = per.make(item, config.buffer_size, config.batch_size, config.gradient_steps,
+                          config.prioritized_alpha, lambda step: beta(step * num_envs), config.prioritized_eps)
+    else:
+        replay = uniform.make(item, config.buffer_size, (config.gradient_steps, config.batch_size))
+
+    def q_values(params, obs):
+        out = net.apply(params, obs)
+        return jnp.sum(jax.nn.softmax(out, -1) * atoms, -1) if config.distributional else out
+
+    # -- the actor -------------------------------------------------------------------------
+    def actor_init(key):
+        if n == 1:
+            return ActorState(None)
+        zeros = lambda shape=(), dtype=jnp.float32: jnp.zeros((n, num_envs) + shape, dtype)  # noqa: E731
+        obs = zeros(spec.obs_shape, spec.obs_dtype)
+        return ActorState(Transition(obs, zeros(dtype=jnp.int32), zeros(), zeros(dtype=bool), zeros(dtype=bool), obs))
+
+    def act(params, actor_state, obs, key, step):
+        eps = epsilon(step * num_envs)
+        if config.random_warmup:  # SB3: uniform random actions until learning starts
+            eps = jnp.where(step * num_envs < config.learning_starts, 1.0, eps)
+        return epsilon_greedy(q_values(params, obs), key, eps), actor_state
+
+    def observe(actor_state, tr: Transition, step):
+        """The replay items of this vector step: the transition itself, or with ``n_step`` > 1 the
+        n-step transition that starts n − 1 steps back (from vector step n − 1 on)."""
+        if n == 1:
+            discount = config.gamma * (1.0 - tr.terminated.astype(jnp.float32))
+            return actor_state, ReplayItem(tr.obs, tr.action, tr.reward.astype(jnp.float32), discount, tr.next_obs), True
+        window = jax.tree.map(lambda w, x: jnp.concatenate([w[1:], x[None].astype(w.dtype)]), actor_state.window, tr)
+        g, disc, boot = jax.vmap(losses.n_step_transition, (1, 1, 1, 1, None))(
+            window.reward, window.terminated, window.truncated, window.next_obs, config.gamma
+        )
+        return ActorState(window), ReplayItem(window.obs[0], window.action[0], g, disc, boot), step >= n - 1
+
+    actor = Actor(actor_init, act, observe, lambda step: {"epsilon": epsilon(step * num_envs)})
+    learner = make_learner(config, net, atoms, total_steps, example)
+
+    def train_now(step):
+        if config.gradient_steps == 0:
+            return jnp.zeros((), bool)
+        # step-only conditions keep this a real branch under vmap over seeds (the buffer holds
+        # items from vector step n_step - 1 on)
+        return jnp.logical_and(
+            (step + 1) % config.train_freq == 0,
+            jnp.logical_and((step + 1) * num_envs > config.learning_starts, step >= n - 1),
+        )
+
+    def upgrade_v1(arrays, prefix, vec_step):
+        arrays = rename_prefixes(arrays, prefix, {
+            "params": "learner/params", "target_params": "learner/target_params", "opt_state": "learner/opt_state",
+            "buffer": "replay", "window": "actor/window",
+        })
+        seeds = arrays[prefix + "replay/position"].shape[0]
+        arrays[prefix + "learner/target_syncs"] = np.full((seeds,), sync_count(config, vec_step - 1), np.int32)
+        return arrays
+
+    return DeepAgent(actor, learner, replay, train_now, lambda p, obs: greedy(q_values(p, obs)), q_values, upgrade_v1)
+
+
+def sync_count(config: DQNConfig, step):
+    """Target updates due by the end of vector step ``step``: one after every vector step k
+    (1-based) that is a multiple of ``target_update_interval`` env steps (at least one vector step)."""
+    return (step + 1) // max(config.target_update_interval // config.num_envs, 1)
+
+
+def make_learner(config: DQNConfig, net: QNetwork, atoms: jax.Array, total_steps: int, example_obs) -> Learner:
+    """DQN's learner step: TD targets from a target net, one Adam step per minibatch."""
     clip = [optax.clip_by_global_norm(config.max_grad_norm)] if config.max_grad_norm > 0 else []
     lr = config.learning_rate
     if config.lr_linear_decay:  # to 0 at the run's last gradient step
         steps = max(training_rounds(config, total_steps) * config.gradient_steps, 1)
         lr = optax.linear_schedule(config.learning_rate, 0.0, steps)
     optimizer = optax.chain(*clip, optax.adam(lr))
-    epsilon = linear_schedule(
-        config.exploration_initial_eps,
-        config.exploration_final_eps,
-        config.exploration_fraction * total_steps,
-    )
-    beta = linear_schedule(config.prioritized_beta0, 1.0, total_steps)
-    target_every = max(config.target_update_interval // num_envs, 1)  # in vector steps, as SB3
-    replay = per if config.prioritized else uniform
-    n = config.n_step
-
-    def q_values(params, obs):
-        out = net.apply(params, obs)
-        return jnp.sum(jax.nn.softmax(out, -1) * support, -1) if config.distributional else out
 
     def init(key):
-        example = spec.example_obs()
-        params = net.init(key, example[None])
-        item = ReplayItem(example, jnp.zeros((), jnp.int32), jnp.zeros(()), jnp.zeros(()), example)
-        window = None
-        if n > 1:
-            window = Transition(
-                jnp.zeros((n, num_envs) + spec.obs_shape, spec.obs_dtype),
-                jnp.zeros((n, num_envs), jnp.int32),
-                jnp.zeros((n, num_envs)),
-                jnp.zeros((n, num_envs), bool),
-                jnp.zeros((n, num_envs), bool),
-                jnp.zeros((n, num_envs) + spec.obs_shape, spec.obs_dtype),
-            )
-        return DQNState(params, params, optimizer.init(params), replay.init(item, config.buffer_size), window)
-
-    def act(state, obs, key, step):
-        eps = epsilon(step * num_envs)
-        if config.random_warmup:  # SB3: uniform random actions until learning starts
-            eps = jnp.where(step * num_envs < config.learning_starts, 1.0, eps)
-        return epsilon_greedy(q_values(state.params, obs), key, eps)
+        params = net.init(key, example_obs[None])
+        return LearnerState(params, params, optimizer.init(params), jnp.zeros((), jnp.int32))
 
     def loss_fn(params, target_out, batch: ReplayItem, weights):
         """``target_out``: the target net's output on ``batch.next_obs`` (Q-values, or logits for C51)."""
@@ -210,28 +246,26 @@ def make_dqn(config: DQNConfig, spec: EnvSpec, total_steps: int, hoist_target: b
             logits_tm1 = net.apply(params, batch.obs)  # (B, A, K)
             logits_online_t = net.apply(jax.lax.stop_gradient(params), batch.next_obs)
             probs_t = jax.nn.softmax(target_out, -1)  # (B, A, K)
-            q_target_t = jnp.sum(probs_t * support, -1)
-            selector = jnp.sum(jax.nn.softmax(logits_online_t, -1) * support, -1) if config.double else q_target_t
+            q_target_t = jnp.sum(probs_t * atoms, -1)
+            selector = jnp.sum(jax.nn.softmax(logits_online_t, -1) * atoms, -1) if config.double else q_target_t
             a_star = jnp.argmax(selector, -1)
             p_star = jnp.take_along_axis(probs_t, a_star[:, None, None], 1)[:, 0]  # (B, K)
             target = jax.vmap(losses.categorical_projection, (None, 0, 0, 0))(
-                support, batch.reward, batch.discount, p_star
+                atoms, batch.reward, batch.discount, p_star
             )
             target = jax.lax.stop_gradient(target)
             logp = jax.nn.log_softmax(jnp.take_along_axis(logits_tm1, batch.action[:, None, None], 1)[:, 0], -1)
             per_item = -jnp.sum(target * logp, -1)  # cross-entropy; also the new priority
-            q_mean = jnp.mean(jnp.sum(jax.nn.softmax(logits_tm1, -1) * support, -1))
+            q_mean = jnp.mean(jnp.sum(jax.nn.softmax(logits_tm1, -1) * atoms, -1))
             return jnp.mean(weights * per_item), (per_item, q_mean)
         # Double DQN's online pass over next_obs is separate and outside the gradient: one
         # concatenated pass would back-propagate zeros through twice the rows (≈ 25 % slower)
         q_tm1 = net.apply(params, batch.obs)
         if config.double:
             q_online_t = net.apply(jax.lax.stop_gradient(params), batch.next_obs)
-        q_target_t = target_out
-        if config.double:
-            target = jax.vmap(losses.double_q_target)(batch.reward, batch.discount, q_target_t, q_online_t)
+            target = jax.vmap(losses.double_q_target)(batch.reward, batch.discount, target_out, q_online_t)
         else:
-            target = jax.vmap(losses.q_learning_target)(batch.reward, batch.discount, q_target_t)
+            target = jax.vmap(losses.q_learning_target)(batch.reward, batch.discount, target_out)
         q_a = jnp.take_along_axis(q_tm1, batch.action[:, None], 1)[:, 0]
         td = jax.lax.stop_gradient(target) - q_a
         per_item = losses.huber_loss(td) if config.loss == "huber" else losses.squared_loss(td)
@@ -239,110 +273,41 @@ def make_dqn(config: DQNConfig, spec: EnvSpec, total_steps: int, hoist_target: b
 
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
-    class Learner(NamedTuple):
-        """What a training round changes. The replay storage is only read, so it stays out of
-        the ``lax.cond``/``scan`` carries (a carried buffer would be copied every env step)."""
+    def gradient_step(state: LearnerState, target_out, batch, weights):
+        (loss, (td, q_mean)), grads = grad_fn(state.params, target_out, batch, weights)
+        updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
+        return state._replace(params=optax.apply_updates(state.params, updates), opt_state=opt_state), td, loss, q_mean
 
-        params: Any
-        opt_state: Any
-        tree: Any  # the PER sum tree (None for uniform replay)
-        max_priority: Any
-
-    def gradient_step(buffer, target_params, learner: Learner, draw, step):
-        """One gradient step. ``draw`` is a key (prioritized replay) or, for uniform replay, the
-        batch's slot indices and the target net's output on their next observations."""
-        if config.prioritized:
-            buf = buffer._replace(tree=learner.tree, max_priority=learner.max_priority)
-            batch, idx, weights = per.sample(buf, draw, config.batch_size, beta(step * num_envs))
-            target_out = net.apply(target_params, batch.next_obs)
+    def sync_target(state: LearnerState, step) -> LearnerState:
+        """Apply the target updates due by ``step`` that have not been applied yet. The online net
+        does not change between training rounds, so catching up here at the start of a round
+        gives the target that updating every ``target_update_interval`` env steps gives."""
+        due = sync_count(config, step)
+        missing = due - state.target_syncs
+        move = lambda target: optax.incremental_update(state.params, target, config.tau)  # noqa: E731
+        if config.tau == 1.0:  # a hard update: once is as many times
+            target = jax.lax.cond(missing > 0, move, lambda t: t, state.target_params)
         else:
-            idx, target_out = draw
-            batch = uniform.gather(buffer, idx)
-            weights = jnp.ones((config.batch_size,))
-            if target_out is None:
-                target_out = net.apply(target_params, batch.next_obs)
-        (loss, (td, q_mean)), grads = grad_fn(learner.params, target_out, batch, weights)
-        updates, opt_state = optimizer.update(grads, learner.opt_state, learner.params)
-        learner = learner._replace(params=optax.apply_updates(learner.params, updates), opt_state=opt_state)
-        if config.prioritized:
-            buf = per.update_priorities(buf, idx, td, config.prioritized_alpha, config.prioritized_eps)
-            learner = learner._replace(tree=buf.tree, max_priority=buf.max_priority)
-        return learner, (loss, q_mean)
+            target = jax.lax.fori_loop(0, missing, lambda _, t: move(t), state.target_params)
+        return state._replace(target_params=target, target_syncs=jnp.maximum(due, state.target_syncs))
 
-    def train(state: DQNState, key, step):
-        learner = Learner(state.params, state.opt_state, None, None)
-        if config.prioritized:
-            learner = learner._replace(tree=state.buffer.tree, max_priority=state.buffer.max_priority)
+    def update(state: LearnerState, batch: ReplayItem, weights, key, step):
+        """One gradient step on a minibatch (weights (B,)), or one per minibatch of a stack
+        (weights (G, B)): the target net is fixed within the stack, so it runs once over all of
+        its next observations (one large batch instead of G)."""
+        state = sync_target(state, step)
+        if weights.ndim == 1:
+            state, td, loss, q_mean = gradient_step(state, net.apply(state.target_params, batch.next_obs), batch, weights)
+            return state, td, {"loss": loss, "q_mean": q_mean}
+        G, B = weights.shape
+        out = net.apply(state.target_params, batch.next_obs.reshape((G * B,) + batch.next_obs.shape[2:]))
+        target_out = out.reshape((G, B) + out.shape[1:])
 
-        def round_(learner):
-            if config.prioritized:  # priorities change after every step: draw as we go
-                draws = jax.random.split(key, config.gradient_steps)
-            else:
-                # The buffer and the target net are fixed within a round (the target moves only
-                # between env steps): draw all the round's indices at once and run the target
-                # net over all their next observations in one large batch, not one per step.
-                G, B = config.gradient_steps, config.batch_size
-                idx = uniform.sample_indices(state.buffer, key, (G, B))
-                if hoist_target:
-                    next_obs = state.buffer.storage.next_obs[idx.reshape(-1)]
-                    out = net.apply(state.target_params, next_obs)
-                    draws = (idx, out.reshape((G, B) + out.shape[1:]))
-                else:  # the per-step form, kept as the reference the tests compare against
-                    draws = (idx, None)
-            learner, (loss, q_mean) = jax.lax.scan(
-                lambda lr, d: gradient_step(state.buffer, state.target_params, lr, d, step), learner, draws
-            )
-            return learner, jnp.mean(loss), jnp.mean(q_mean)
+        def step_(s, xs):
+            s, td, loss, q_mean = gradient_step(s, *xs)
+            return s, (td, loss, q_mean)
 
-        return learner, round_
+        state, (td, loss, q_mean) = jax.lax.scan(step_, state, (target_out, batch, weights))
+        return state, td, {"loss": jnp.mean(loss), "q_mean": jnp.mean(q_mean)}
 
-    def apply_learner(state: DQNState, learner) -> DQNState:
-        state = state._replace(params=learner.params, opt_state=learner.opt_state)
-        if config.prioritized:
-            state = state._replace(buffer=state.buffer._replace(tree=learner.tree, max_priority=learner.max_priority))
-        return state
-
-    def store(state: DQNState, tr: Transition, step):
-        def add(buf, item, valid=True):
-            if config.prioritized:
-                return per.add(buf, item, config.prioritized_alpha, valid)
-            return uniform.add(buf, item, valid)
-
-        if n == 1:
-            discount = config.gamma * (1.0 - tr.terminated.astype(jnp.float32))
-            item = ReplayItem(tr.obs, tr.action, tr.reward.astype(jnp.float32), discount, tr.next_obs)
-            return state._replace(buffer=add(state.buffer, item))
-        window = jax.tree.map(lambda w, x: jnp.concatenate([w[1:], x[None].astype(w.dtype)]), state.window, tr)
-        g, disc, boot = jax.vmap(losses.n_step_transition, (1, 1, 1, 1, None))(
-            window.reward, window.terminated, window.truncated, window.next_obs, config.gamma
-        )
-        item = ReplayItem(window.obs[0], window.action[0], g, disc, boot)
-        # the window is full from vector step n-1 on; before that nothing is stored
-        return state._replace(buffer=add(state.buffer, item, step >= n - 1), window=window)
-
-    def observe(state: DQNState, tr: Transition, key, step):
-        state = store(state, tr, step)
-        done_steps = (step + 1) * num_envs
-        update_target = (step + 1) % target_every == 0
-        target = jax.lax.cond(
-            update_target,
-            lambda: optax.incremental_update(state.params, state.target_params, config.tau),
-            lambda: state.target_params,
-        )
-        state = state._replace(target_params=target)
-        train_now = jnp.logical_and(
-            (step + 1) % config.train_freq == 0,
-            # step-only conditions keep this a real branch under vmap over seeds (the buffer
-            # holds items from vector step n_step - 1 on)
-            jnp.logical_and(done_steps > config.learning_starts, step >= n - 1),
-        )
-        if config.gradient_steps == 0:
-            train_now = jnp.zeros((), bool)
-        learner, round_ = train(state, key, step)
-        learner, loss, q_mean = jax.lax.cond(
-            train_now, round_, lambda lr: (lr, jnp.zeros(()), jnp.zeros(())), learner
-        )
-        state = apply_learner(state, learner)
-        return state, {"loss": loss, "q_mean": q_mean, "trained": train_now.astype(jnp.float32)}
-
-    return DeepAgent(init, act, observe, q_values, lambda s: s.params, epsilon)
+    return Learner(init, update, lambda state: state.params)

@@ -13,22 +13,24 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from qlearn.agents.deep.common import (
-    DeepAgent,
-    Transition,
     check_bool,
     check_net_arch,
-    discrete_actions,
     epsilon_greedy,
+    greedy,
     help_text as _help,
     linear_schedule,
+    q_network,
 )
+from qlearn.agents.deep.protocol import Actor, DeepAgent, Learner, Transition, rename_prefixes
 from qlearn.core import losses
 from qlearn.core.networks import QNetwork
 from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError, check_range
+from qlearn.replay import rollout
 
 
 @dataclass(frozen=True)
@@ -73,24 +75,19 @@ class PQNConfig:
             raise QLearnError(f"torso must be one of auto, mlp, conv, got {self.torso!r}.")
 
 
-class PQNState(NamedTuple):
+class LearnerState(NamedTuple):
     params: Any
     opt_state: Any
-    rollout: Transition  # (num_steps, num_envs, ...)
 
 
 def make_network(config: PQNConfig, spec: EnvSpec) -> QNetwork:
-    conv = config.torso == "conv" or (config.torso == "auto" and len(spec.obs_shape) == 3)
-    return QNetwork(
-        num_actions=discrete_actions(spec, "pqn"),
-        net_arch=config.net_arch,
-        layer_norm=config.layer_norm,
-        conv=conv,
-        obs_ndim=len(spec.obs_shape),
-    )
+    return q_network(config, spec, "pqn")
 
 
 def make_pqn(config: PQNConfig, spec: EnvSpec, total_steps: int) -> DeepAgent:
+    """PQN in the deep protocol: an ε-greedy actor that stores every transition in a rollout
+    (``qlearn.replay.rollout``), and a learner whose update is one Q(λ) round over the whole
+    rollout, every ``num_steps`` vector steps."""
     net = make_network(config, spec)
     E, T = config.num_envs, config.num_steps
     num_updates = max(total_steps // (E * T), 1)
@@ -105,25 +102,27 @@ def make_pqn(config: PQNConfig, spec: EnvSpec, total_steps: int) -> DeepAgent:
     epsilon = linear_schedule(
         config.exploration_initial_eps, config.exploration_final_eps, config.exploration_fraction * total_steps
     )
+    example = spec.example_obs()
+    zeros = lambda shape=(), dtype=jnp.float32: jnp.zeros((E,) + shape, dtype)  # noqa: E731
+    obs = zeros(spec.obs_shape, spec.obs_dtype)
+    replay = rollout.make(Transition(obs, zeros(dtype=jnp.int32), zeros(), zeros(dtype=bool), zeros(dtype=bool), obs), T)
 
     def q_values(params, obs):
         return net.apply(params, obs)
 
-    def init(key):
-        example = spec.example_obs()
-        params = net.init(key, example[None])
-        rollout = Transition(
-            jnp.zeros((T, E) + spec.obs_shape, spec.obs_dtype),
-            jnp.zeros((T, E), jnp.int32),
-            jnp.zeros((T, E)),
-            jnp.zeros((T, E), bool),
-            jnp.zeros((T, E), bool),
-            jnp.zeros((T, E) + spec.obs_shape, spec.obs_dtype),
-        )
-        return PQNState(params, optimizer.init(params), rollout)
+    def act(params, actor_state, obs, key, step):
+        return epsilon_greedy(q_values(params, obs), key, epsilon(step * E)), actor_state
 
-    def act(state, obs, key, step):
-        return epsilon_greedy(q_values(state.params, obs), key, epsilon(step * E))
+    actor = Actor(
+        init=lambda key: (),
+        act=act,
+        observe=lambda actor_state, tr, step: (actor_state, tr, True),  # every transition, as it came
+        exploration=lambda step: {"epsilon": epsilon(step * E)},
+    )
+
+    def init(key):
+        params = net.init(key, example[None])
+        return LearnerState(params, optimizer.init(params))
 
     def loss_fn(params, obs, action, target):
         q = net.apply(params, obs)
@@ -132,8 +131,9 @@ def make_pqn(config: PQNConfig, spec: EnvSpec, total_steps: int) -> DeepAgent:
 
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
 
-    def update(state: PQNState, key):
-        ro = state.rollout
+    def update(state: LearnerState, ro: Transition, weights, key, step):
+        """Q(λ) targets over the rollout (T, E, ...) with the current net, then ``num_epochs``
+        passes of ``num_minibatches`` shuffled minibatches; no TD errors (no priorities)."""
         q_next = net.apply(state.params, ro.next_obs.reshape((T * E,) + spec.obs_shape)).reshape(T, E, -1)
         q_next_max = jnp.max(q_next, -1)
         discount = config.gamma * (1.0 - ro.terminated.astype(jnp.float32))
@@ -158,16 +158,21 @@ def make_pqn(config: PQNConfig, spec: EnvSpec, total_steps: int) -> DeepAgent:
         (params, opt_state), (loss, q_mean) = jax.lax.scan(
             epoch, (state.params, state.opt_state), jax.random.split(key, config.num_epochs)
         )
-        return PQNState(params, opt_state, ro), jnp.mean(loss), jnp.mean(q_mean)
+        return LearnerState(params, opt_state), (), {"loss": jnp.mean(loss), "q_mean": jnp.mean(q_mean)}
 
-    def observe(state: PQNState, tr: Transition, key, step):
-        pos = step % T
-        rollout = jax.tree.map(lambda r, x: r.at[pos].set(x.astype(r.dtype)), state.rollout, tr)
-        state = state._replace(rollout=rollout)
-        train_now = pos == T - 1
-        state, loss, q_mean = jax.lax.cond(
-            train_now, lambda s: update(s, key), lambda s: (s, jnp.zeros(()), jnp.zeros(())), state
-        )
-        return state, {"loss": loss, "q_mean": q_mean, "trained": train_now.astype(jnp.float32)}
+    def upgrade_v1(arrays, prefix, vec_step):
+        arrays = rename_prefixes(arrays, prefix, {"params": "learner/params", "opt_state": "learner/opt_state",
+                                                   "rollout": "replay/storage"})
+        seeds = arrays[prefix + "replay/storage/action"].shape[0]
+        arrays[prefix + "replay/position"] = np.full((seeds,), vec_step, np.int32)
+        return arrays
 
-    return DeepAgent(init, act, observe, q_values, lambda s: s.params, epsilon)
+    return DeepAgent(
+        actor=actor,
+        learner=Learner(init, update, lambda state: state.params),
+        replay=replay,
+        train_now=lambda step: step % T == T - 1,
+        greedy_action=lambda params, obs: greedy(q_values(params, obs)),
+        q_values=q_values,
+        upgrade_v1=upgrade_v1,
+    )

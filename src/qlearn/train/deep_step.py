@@ -1,0 +1,110 @@
+"""One vector step of a deep agent, as both drivers run it (``deep_driver`` and ``host``).
+
+The agent's actor and learner and the replay buffer are composed here and nowhere else
+(``qlearn.agents.deep.protocol``): :func:`act` asks the actor for actions with the learner's
+current params; :func:`observe` gives the actor the transition, adds the items it yields to the
+buffer and, when ``agent.train_now(step)``, runs a training round: ``replay.draws`` times
+``replay.sample`` → ``learner.update`` → ``replay.update_priorities``. The round is a
+``lax.cond`` whose carry is only what a round changes (the learner state and the buffer's
+priorities): the buffer's storage is read in place, never copied per env step.
+
+Metrics are whatever the learner's ``update`` returns (a dict of scalars), zero on the steps
+that did not train, plus ``trained``; :func:`chunk_means` averages them over the rounds that
+trained.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from qlearn.agents.deep.protocol import DeepAgent, Transition
+
+
+class AgentState(NamedTuple):
+    """One seed's agent: actor state, learner state, replay buffer (the driver holds all three)."""
+
+    actor: Any
+    learner: Any
+    replay: Any
+
+
+def init_state(agent: DeepAgent, key: jax.Array) -> AgentState:
+    return AgentState(agent.actor.init(jax.random.fold_in(key, 1)), agent.learner.init(key), agent.replay.init())
+
+
+def act(agent: DeepAgent, state: AgentState, obs: jax.Array, key: jax.Array, step) -> tuple[jax.Array, AgentState]:
+    actions, actor_state = agent.actor.act(agent.learner.actor_params(state.learner), state.actor, obs, key, step)
+    return actions, state._replace(actor=actor_state)
+
+
+def training_round(agent: DeepAgent, learner_state: Any, buffer: Any, key: jax.Array, step) -> tuple[Any, Any, dict]:
+    """``replay.draws`` × (sample, update, update priorities): the new learner state, the
+    buffer's new priorities and the round's metrics (each the mean over its updates)."""
+    replay, learner = agent.replay, agent.learner
+    if replay.draws == 1:
+        batch, idx, weights = replay.sample(buffer, key, step)
+        learner_state, td, metrics = learner.update(learner_state, batch, weights, key, step)
+        return learner_state, replay.priorities(replay.update_priorities(buffer, idx, td)), metrics
+
+    def one(carry, k):
+        learner_state, priorities = carry
+        buf = replay.with_priorities(buffer, priorities)
+        batch, idx, weights = replay.sample(buf, k, step)
+        learner_state, td, metrics = learner.update(learner_state, batch, weights, k, step)
+        return (learner_state, replay.priorities(replay.update_priorities(buf, idx, td))), metrics
+
+    carry = (learner_state, replay.priorities(buffer))
+    (learner_state, priorities), metrics = jax.lax.scan(one, carry, jax.random.split(key, replay.draws))
+    return learner_state, priorities, jax.tree.map(jnp.mean, metrics)
+
+
+def metric_shapes(agent: DeepAgent) -> dict:
+    """The learner's metrics (names, shapes and dtypes), traced abstractly: nothing runs."""
+
+    def round_metrics(key):
+        state = init_state(agent, key)
+        return training_round(agent, state.learner, state.replay, key, jnp.zeros((), jnp.int32))[2]
+
+    return jax.eval_shape(round_metrics, jax.ShapeDtypeStruct((2,), jnp.uint32))
+
+
+def zero_metrics(agent: DeepAgent) -> dict:
+    return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), metric_shapes(agent))
+
+
+def observe(agent: DeepAgent, state: AgentState, tr: Transition, key: jax.Array, step) -> tuple[AgentState, dict]:
+    """Store what the actor makes of ``tr``; train if it is time. ``step`` is unbatched, so the
+    round stays a real branch when the host loop vmaps over seeds."""
+    replay = agent.replay
+    actor_state, items, valid = agent.actor.observe(state.actor, tr, step)
+    buffer = replay.add(state.replay, items, valid)
+
+    def round_(carry):
+        learner_state, priorities = carry
+        learner_state, priorities, metrics = training_round(
+            agent, learner_state, replay.with_priorities(buffer, priorities), key, step
+        )
+        return (learner_state, priorities), metrics
+
+    train_now = agent.train_now(step)
+    (learner_state, priorities), metrics = jax.lax.cond(
+        train_now, round_, lambda carry: (carry, zero_metrics(agent)), (state.learner, replay.priorities(buffer))
+    )
+    state = AgentState(actor_state, learner_state, replay.with_priorities(buffer, priorities))
+    return state, {**metrics, "trained": train_now.astype(jnp.float32)}
+
+
+def all_finite(tree: Any) -> jax.Array:
+    return jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)]))
+
+
+def chunk_means(metrics: dict, trained: jax.Array) -> dict:
+    """Each metric's mean over the steps that trained (NaN when none did)."""
+    count = jnp.sum(trained)
+    return {
+        name: jnp.where(count > 0, jnp.sum(x * trained) / jnp.maximum(count, 1), jnp.nan)
+        for name, x in metrics.items()
+    }
