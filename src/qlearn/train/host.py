@@ -35,9 +35,7 @@ from qlearn.agents.deep.protocol import DeepAgent, Transition
 from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError
 from qlearn.train import deep_step
-
-MAX_EVAL_STEPS = 100_000
-
+from qlearn.train.compile import jit, jit_once
 
 def _gym():
     import gymnasium
@@ -104,8 +102,6 @@ class HostDriver:
                 "finite": jnp.logical_and(acc["finite"], deep_step.all_finite(metrics)),
             }
             return state, action, acc
-
-        from qlearn.train.deep import jit, jit_once
 
         self._init = jit_once(jax.vmap(lambda key: deep_step.init_state(agent, key)))
         self._act = jit(jax.vmap(act_one, in_axes=(0, 0, 0, None, None, None)))
@@ -203,29 +199,3 @@ class HostDriver:
                 stacklevel=3,
             )
         return carry._replace(obs=obs)
-
-
-def evaluate_gymnasium(run: Any, handle: Any, episodes: int, eval_seed: int) -> np.ndarray:
-    """Greedy returns (seeds, episodes) on ``episodes`` parallel copies of the Gymnasium env."""
-    dtype = run.env_spec.obs_dtype
-    shape = (episodes,) + run.env_spec.action_shape
-    out = np.zeros((run.seeds, episodes), np.float64)
-    for s in range(run.seeds):
-        venv = make_vector(handle if handle.gym_env is None else _copied(handle), episodes)
-        obs, _ = venv.reset(seed=eval_seed)
-        ret = np.zeros(episodes)
-        alive = np.ones(episodes, bool)
-        for _ in range(MAX_EVAL_STEPS):
-            action = np.asarray(run.predict(np.asarray(obs, dtype), seed_index=s)).reshape(shape)
-            obs, reward, terminated, truncated, _ = venv.step(action)
-            ret += np.where(alive, reward, 0.0)
-            alive &= ~np.logical_or(terminated, truncated)
-            if not alive.any():
-                break
-        venv.close()
-        out[s] = ret
-    return out
-
-
-def _copied(handle: Any) -> Any:
-    return handle.__class__(**{**handle.__dict__, "gym_env": copy.deepcopy(handle.gym_env)})

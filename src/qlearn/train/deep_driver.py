@@ -1,0 +1,149 @@
+"""The jitted driver: a whole chunk of deep training on a JAX env is one compiled program.
+
+For a JAX env (a gymnax name such as ``"CartPole-v1"``, a MinAtar game, ``"chain-jax"``) a chunk
+— acting, env steps, storing, learning, target updates, one ``deep_step`` per vector step — is
+one ``lax.scan``, and one compiled program trains every seed: the seeds split over the CPU
+devices (``shard_map``) and run one after another inside each (``lax.map``). Programs are cached
+by (algo, config, env name, run length, layout, compiler options), so a repeated run, a restore
+or a sweep over seeds compiles nothing.
+
+Randomness: seed ``i`` of ``seeds`` uses key ``i`` of ``jax.random.split(PRNGKey(seed), seeds)``
+(:func:`derive_keys`); chunk ``c`` draws from ``fold_in(run_key, c)``, so a run restored from a
+checkpoint continues bit for bit and different seeds are different runs.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qlearn.agents.deep.protocol import DeepAgent, Transition
+from qlearn.backend import seed_devices
+from qlearn.train import deep_step
+from qlearn.train.compile import cached, jit, jit_once, options_key
+from qlearn.train.deep_setup import build_agent
+
+
+class DriverCarry(NamedTuple):
+    agent: Any
+    env_state: Any
+    obs: jax.Array  # (num_envs, ...)
+    episode_return: jax.Array  # (num_envs,) running return of the current episodes
+    episode_length: jax.Array  # (num_envs,)
+
+
+def _chunk_summary(outs: dict, agent: DeepAgent, step_end: jax.Array, params) -> dict:
+    metrics = outs["metrics"]
+    trained = metrics.pop("trained")
+    return {
+        "learner": deep_step.chunk_means(metrics, trained),
+        "exploration": agent.actor.exploration(step_end),
+        "gradient_rounds": jnp.sum(trained),
+        "finite": jnp.logical_and(deep_step.all_finite(params), deep_step.all_finite(metrics)),
+        "done": outs["done"],
+        "episode_return": outs["episode_return"],
+        "episode_length": outs["episode_length"],
+    }
+
+
+def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int, single_seed: bool = False,
+                    devices: tuple = ()):
+    """``init(seed_keys) -> carry`` and ``run(carry, run_keys, chunk_index, start_step, length)``,
+    both over a leading seed axis; with several ``devices`` the seeds are split over them."""
+
+    def init_one(key):
+        k_agent, k_env = jax.random.split(key)
+        obs, env_state = jax.vmap(env.reset, (0, None))(jax.random.split(k_env, num_envs), env_params)
+        zeros = jnp.zeros((num_envs,), jnp.float32)
+        state = deep_step.init_state(agent, k_agent)
+        return DriverCarry(state, env_state, obs, zeros, jnp.zeros((num_envs,), jnp.int32))
+
+    def chunk_one(carry: DriverCarry, run_key, chunk_index, start_step, length):
+        keys = jax.random.split(jax.random.fold_in(run_key, chunk_index), (length, 3))
+
+        def body(c: DriverCarry, xs):
+            k, step = xs
+            action, agent_state = deep_step.act(agent, c.agent, c.obs, k[0], step)
+            obs, env_state, reward, terminated, truncated, info = jax.vmap(env.step, (0, 0, 0, None))(
+                jax.random.split(k[1], num_envs), c.env_state, action, env_params
+            )
+            reward = reward.astype(jnp.float32)
+            tr = Transition(c.obs, action, reward, terminated, truncated, info["final_observation"])
+            agent_state, metrics = deep_step.observe(agent, agent_state, tr, k[2], step)
+            done = jnp.logical_or(terminated, truncated)
+            ret = c.episode_return + reward
+            length_ = c.episode_length + 1
+            out = dict(metrics=metrics, done=done, episode_return=ret, episode_length=length_)
+            new = DriverCarry(
+                agent_state, env_state, obs, jnp.where(done, 0.0, ret), jnp.where(done, 0, length_)
+            )
+            return new, out
+
+        steps = start_step + jnp.arange(length)
+        carry, outs = jax.lax.scan(body, carry, (keys, steps))
+        params = agent.learner.actor_params(carry.agent.learner)
+        return carry, _chunk_summary(outs, agent, start_step + length, params)
+
+    if single_seed:  # no seed axis inside the program (plain matmuls instead of batched ones)
+        add = lambda tree: jax.tree.map(lambda x: x[None], tree)  # noqa: E731
+
+        def init(keys):
+            return add(init_one(keys[0]))
+
+        def run(carry, run_keys, chunk_index, start_step, length):
+            carry, summary = chunk_one(jax.tree.map(lambda x: x[0], carry), run_keys[0], chunk_index, start_step, length)
+            return add(carry), add(summary)
+
+        return jit_once(init), jit(run, static_argnums=(4,))
+    # Seeds run one after another (lax.map), each as the single-seed program, rather than
+    # vmapped: XLA's batched matmuls on a CPU were slower than the seeds in turn (10 DQN seeds:
+    # 15.4 s per 10k-step chunk vmapped), and a seed's numbers then do not depend on how many
+    # seeds share its device.
+    def init(keys):
+        return jax.lax.map(init_one, keys)
+
+    def run(carry, run_keys, chunk_index, start_step, length):
+        return jax.lax.map(lambda ck: chunk_one(ck[0], ck[1], chunk_index, start_step, length), (carry, run_keys))
+    if len(devices) > 1:  # the seeds split over the devices, each device runs its share
+        from jax.sharding import Mesh, PartitionSpec
+
+        mesh, seeds_axis, replicated = Mesh(np.array(devices), ("seeds",)), PartitionSpec("seeds"), PartitionSpec()
+        init = jax.shard_map(init, mesh=mesh, in_specs=seeds_axis, out_specs=seeds_axis, check_vma=False)
+        run = jax.shard_map(
+            run, mesh=mesh, in_specs=(seeds_axis, seeds_axis, replicated, replicated, None),
+            out_specs=seeds_axis, check_vma=False,
+        )
+    return jit_once(init), jit(run, static_argnums=(4,))
+
+
+def _derive_keys_impl(seed, seeds: int):
+    """Seed i of ``seeds`` gets key i of split(PRNGKey(seed), seeds), cut into (init, run) keys."""
+    seed_keys = jax.random.split(jax.random.PRNGKey(seed), seeds)
+    both = jax.vmap(jax.random.split)(seed_keys)
+    return both[:, 0], both[:, 1]
+
+
+derive_keys = jit_once(_derive_keys_impl, static_argnums=1)
+
+
+_PROGRAMS: dict = {}
+
+
+def cached_jax_driver(algo: str, config: Any, handle: Any, total_env_steps: int, single_seed: bool = False,
+                      seeds: int = 1):
+    """``(agent, init, run)`` for a run, reusing the compiled programs of an identical earlier run
+    (same algo, config, env name, length and layout): repeated runs, restores and sweeps over
+    seeds then skip compilation. Env objects without a name are not cached."""
+    devices = () if single_seed else tuple(seed_devices(seeds))
+    key = None
+    if handle.name is not None:
+        key = (algo, config, handle.name, total_env_steps, single_seed, len(devices), options_key())
+
+    def build():
+        agent = build_agent(algo, config, handle.spec, total_env_steps)
+        return (agent, *make_jax_driver(agent, handle.jax_env, handle.jax_params, config.num_envs, single_seed, devices))
+
+    return cached(_PROGRAMS, key, build)

@@ -1,0 +1,158 @@
+"""The result of deep training (:class:`DeepRun`) and the deep checkpoint format.
+
+A ``DeepRun`` holds every seed's network params (what the agent's ``greedy_action`` acts with),
+the training episodes and the per-chunk metrics; it predicts, evaluates and saves. Its
+checkpoint (``"kind": "deep"``, ``"content": "run"``) keeps the params and the episodes; the
+trainer's (``"content": "trainer"``, ``qlearn.train.deep``) keeps the whole training state.
+
+Deep checkpoint formats (``meta["deep_format"]``): 2 (this one) stores the env spec as
+``env_spec`` and the trainer's agent state as (actor, learner, replay); 1 (before the
+actor/learner split, no ``deep_format`` key) stored ``env_info`` and one agent state holding the
+params, target params, optimiser state, buffer and n-step window or rollout. Both are read:
+``spec_from_meta`` converts ``env_info``, the agent's ``upgrade_v1`` renames a format-1 state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from qlearn.agents.deep.protocol import DeepAgent
+from qlearn.envs.spec import Discrete, EnvSpec
+from qlearn.errors import QLearnError, check_range
+from qlearn.io.checkpoint import flatten_tree, save_checkpoint, unflatten_tree
+from qlearn.train.compile import cached, jit, options_key
+from qlearn.train.deep_eval import evaluate_deep
+from qlearn.train.deep_setup import build_agent, make_config, resolve_env
+
+DEEP_FORMAT = 2
+_ON_OBS: dict = {}  # jitted greedy_action / q_values per (function, algo, config, spec)
+
+
+@dataclass
+class DeepRun:
+    """The result of deep training: network params per seed, episodes, metrics.
+
+    ``params`` is the online network's parameter pytree with a leading seed axis (numpy);
+    ``episode_returns`` / ``episode_lengths`` are (seeds, E) padded with NaN / -1;
+    ``metrics`` has one dict per chunk: step, what the learner reports (DQN and PQN: loss,
+    q_mean) and the actor's schedules (epsilon), episodes, return_mean, per-seed lists ...
+    """
+
+    algo: str
+    config: dict
+    env: str | None
+    env_spec: EnvSpec
+    seeds: int
+    seed: int
+    steps: int
+    params: Any
+    episode_returns: np.ndarray
+    episode_lengths: np.ndarray
+    num_episodes: np.ndarray
+    metrics: list = field(default_factory=list)
+    wall_seconds: float = 0.0
+    _env_handle: Any = field(default=None, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    kind = "deep"
+
+    # -- acting --------------------------------------------------------------------------------
+    def _agent(self) -> DeepAgent:
+        if "agent" not in self._cache:
+            config = make_config(self.algo, self.config)
+            self._cache["agent"] = build_agent(self.algo, config, self.env_spec, max(self.steps, 1))
+        return self._cache["agent"]
+
+    def _seed_params(self, seed_index: int):
+        seed_index = check_range("seed_index", seed_index, 0, self.seeds - 1, integer=True)
+        return jax.tree.map(lambda x: x[seed_index], self.params)
+
+    def _on_obs(self, name: str, obs: Any, seed_index: int) -> np.ndarray:
+        """The agent's jitted function ``name`` (greedy_action, q_values) on one observation or a
+        batch of them."""
+        obs = np.asarray(obs, dtype=self.env_spec.obs_dtype)
+        shape = self.env_spec.obs_shape
+        if obs.shape == shape:
+            single = True
+            obs = obs[None]
+        elif obs.shape[1:] == shape:
+            single = False
+        else:
+            raise QLearnError(
+                f"obs must have shape {shape} or (batch, {', '.join(map(str, shape))}), got {obs.shape}."
+            )
+        fun = getattr(self._agent(), name)
+        if fun is None:
+            raise QLearnError(f"{self.algo} has no Q-values to show; use predict(obs) for its actions.")
+        key = (name, self.algo, make_config(self.algo, self.config), self.env_spec, options_key())
+        out = np.asarray(cached(_ON_OBS, key, lambda: jit(fun))(self._seed_params(seed_index), obs))
+        return out[0] if single else out
+
+    def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
+        """Q-values for one observation (actions,) or a batch (batch, actions)."""
+        return self._on_obs("q_values", obs, seed_index)
+
+    def predict(self, obs: Any, seed_index: int = 0) -> Any:
+        """The agent's greedy action for one observation or a batch (an int, or an int array, for
+        Discrete actions)."""
+        a = self._on_obs("greedy_action", obs, seed_index)
+        return int(a) if a.ndim == 0 and np.issubdtype(a.dtype, np.integer) else a
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def evaluate(self, episodes: int | None = None, seed: int | None = None) -> np.ndarray:
+        """Greedy returns, shape (seeds, episodes) numpy (20 episodes unless told)."""
+        return evaluate_deep(self, 20 if episodes is None else episodes, seed=seed)
+
+    # -- saving --------------------------------------------------------------------------------
+    def save(self, directory) -> None:
+        meta = {
+            "kind": "deep",
+            "content": "run",
+            "deep_format": DEEP_FORMAT,
+            "algo": self.algo,
+            "config": self.config,
+            "env": self.env,
+            "env_spec": self.env_spec.to_json(),
+            "seeds": self.seeds,
+            "seed": self.seed,
+            "steps": self.steps,
+            "step": self.steps,
+            "metrics": self.metrics,
+            "wall_seconds": self.wall_seconds,
+        }
+        arrays = flatten_tree(self.params, "params/")
+        arrays.update(
+            {"returns": self.episode_returns, "lengths": self.episode_lengths, "counts": self.num_episodes}
+        )
+        save_checkpoint(directory, meta, arrays)
+
+
+def run_from_checkpoint(meta: dict, arrays: dict, env: Any = None) -> DeepRun:
+    """The :class:`DeepRun` of a ``"content": "run"`` checkpoint (either format)."""
+    run = DeepRun(
+        algo=meta["algo"], config=meta["config"], env=meta["env"], env_spec=spec_from_meta(meta),
+        seeds=int(meta["seeds"]), seed=int(meta["seed"]), steps=int(meta["steps"]), params=None,
+        episode_returns=arrays["returns"], episode_lengths=arrays["lengths"], num_episodes=arrays["counts"],
+        metrics=list(meta["metrics"]), wall_seconds=float(meta["wall_seconds"]),
+    )
+    agent = run._agent()
+    keys = jax.ShapeDtypeStruct((run.seeds, 2), jnp.uint32)
+    template = jax.eval_shape(jax.vmap(lambda k: agent.learner.actor_params(agent.learner.init(k))), keys)  # structure only
+    run.params = unflatten_tree(template, arrays, "params/")
+    if env is not None:
+        run._env_handle = resolve_env(env)
+    return run
+
+
+def spec_from_meta(meta: dict) -> EnvSpec:
+    """The env spec a checkpoint recorded; checkpoints before the env spec stored ``env_info``
+    (observation shape and dtype, number of discrete actions)."""
+    if "env_spec" in meta:
+        return EnvSpec.from_json(meta["env_spec"])
+    info = meta["env_info"]
+    return EnvSpec(tuple(info["obs_shape"]), info["obs_dtype"], Discrete(int(info["num_actions"])), meta.get("env"))
