@@ -236,3 +236,18 @@ def test_training_rounds_counts_what_a_run_does(kw):
     counts = [x for x in jax.tree.leaves(trainer.carry.agent.learner.opt_state) if jnp.issubdtype(x.dtype, jnp.integer)]
     expected = training_rounds(trainer.config, trainer.total_vec_steps * trainer.num_envs) * 2
     assert expected > 0 and counts and all(int(np.asarray(c).reshape(-1)[0]) == expected for c in counts), (expected, counts)
+
+
+def test_runs_on_unnamed_jax_envs_evaluate_on_their_own_env():
+    """A JaxEnv with arguments has no name that rebuilds it: its evaluator must not be shared
+    with another such env's (it once was, cached under the name None)."""
+    import qlearn as ql
+    from qlearn.train.deep import resolve_env
+
+    kw = dict(steps=200, chunk_steps=200, net_arch=(8,), buffer_size=200, learning_starts=100, batch_size=8,
+              train_freq=4, gradient_steps=1)
+    run = train_deep(ql.make("chain-jax", step_reward=0.0), "dqn", **kw)
+    free = run.evaluate(episodes=8)
+    run._env_handle = resolve_env(ql.make("chain-jax", step_reward=-1.0))
+    costly = run.evaluate(episodes=8)
+    assert np.all(free >= 0) and np.all(costly < free + 1e-6) and np.any(costly < 0)
