@@ -37,6 +37,7 @@ from qlearn.errors import QLearnError
 from qlearn.train import deep_step
 from qlearn.train.compile import jit, jit_once
 
+
 def _gym():
     import gymnasium
 

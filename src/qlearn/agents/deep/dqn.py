@@ -10,6 +10,11 @@
 - Huber or MSE loss, gradient clipping by global norm, hard (``tau`` = 1) or Polyak target
   updates, a linear ε schedule, ``num_envs`` parallel envs, an MLP or a small conv torso.
 
+In the deep protocol (``protocol.py``) DQN is an ε-greedy actor that keeps a per-env window of
+the last ``n_step`` transitions and turns it into replay items, a learner that owns the online
+and target nets, Adam and the target updates, and a uniform or prioritized replay buffer that
+neither holds (the drivers compose the three: ``qlearn.train.deep_step``).
+
 Hyperparameter names and their units follow Stable-Baselines3's ``DQN`` so an RL Zoo config
 runs unchanged: ``train_freq`` counts vector steps, ``target_update_interval`` and
 ``learning_starts`` count env steps (transitions), ``exploration_fraction`` is a fraction of the
