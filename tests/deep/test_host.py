@@ -36,7 +36,7 @@ HOST = dict(net_arch=(8,), buffer_size=64, learning_starts=10**6, chunk_steps=10
 
 
 def _storage(trainer):
-    return jax.tree.map(lambda x: np.asarray(x[0]), trainer.carry.agent.buffer.storage)
+    return jax.tree.map(lambda x: np.asarray(x[0]), trainer.carry.agent.replay.storage)
 
 
 def test_termination_stores_final_obs_and_no_bootstrap():
@@ -82,11 +82,6 @@ def test_gymnasium_by_name_trains_and_evaluates():
     assert run.env == "gymnasium:CartPole-v1" and run.metrics[-1]["loss"] is not None
     assert run.evaluate(episodes=2).shape == (2, 2)
     assert run.predict(np.zeros(4, np.float32)) in (0, 1)
-
-
-def test_non_discrete_action_space_is_rejected():
-    with pytest.raises(QLearnError, match="Discrete action space"):
-        train_deep("gymnasium:Pendulum-v1", "dqn", steps=10)
 
 
 HOST_RESUME = dict(

@@ -7,8 +7,9 @@ the first observation of the next episode and puts the true final observation in
 (so every step is a real transition, as in the jitted driver), and keep ``terminated`` (no
 bootstrap) apart from ``truncated`` (a time limit: bootstrap from the final observation).
 
-One jitted call per vector step first lets the agent observe the transition just made, then
-picks the next actions, for every seed at once (``vmap``).
+One jitted call per vector step first lets the agent observe the transition just made (its
+actor's items into the replay buffer, a training round when it is time: ``deep_step.observe``,
+as in the jitted driver), then picks the next actions, for every seed at once (``vmap``).
 
 Resume. A Gymnasium env cannot be saved in general (no pickle in qlearn's checkpoints), so the
 driver logs every action it sends. A checkpoint keeps that log with the current observations;
@@ -30,10 +31,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qlearn.agents.deep.common import DeepAgent, EnvInfo, Transition
+from qlearn.agents.deep.protocol import DeepAgent, Transition
+from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError
-
-MAX_EVAL_STEPS = 100_000
+from qlearn.train import deep_step
+from qlearn.train.compile import jit, jit_once
 
 
 def _gym():
@@ -50,24 +52,12 @@ def make_single(gym_id: str, kwargs: dict | None = None):
         raise QLearnError(f"cannot make Gymnasium env '{gym_id}': {e}") from None
 
 
-def env_info(env: Any) -> EnvInfo:
-    gym = _gym()
-    space = env.action_space
-    if not isinstance(space, gym.spaces.Discrete):
-        raise QLearnError(f"deep Q-learning needs a Discrete action space, got {space}.")
-    obs_space = env.observation_space
-    if not isinstance(obs_space, gym.spaces.Box):
-        raise QLearnError(f"deep Q-learning needs a Box observation space, got {obs_space}.")
-    dtype = "float32" if np.dtype(obs_space.dtype).kind == "f" else str(np.dtype(obs_space.dtype))
-    return EnvInfo(tuple(obs_space.shape), dtype, int(space.n))
-
-
 def make_vector(handle: Any, n: int):
     """A SyncVectorEnv of ``n`` copies with SAME_STEP autoreset."""
     gym = _gym()
     mode = gym.vector.AutoresetMode.SAME_STEP
     if handle.gym_env is None:
-        gym_id = handle.spec[len("gymnasium:"):]
+        gym_id = handle.name[len("gymnasium:"):]
         fns = [lambda: make_single(gym_id)] * n
     else:
         base = handle.gym_env
@@ -89,66 +79,65 @@ def _step_key(run_key, chunk_index, t):
 class HostDriver:
     def __init__(self, agent: DeepAgent, handle: Any, seeds: int, num_envs: int, seed: int) -> None:
         self.agent, self.handle, self.seeds, self.num_envs, self.seed = agent, handle, seeds, num_envs, seed
-        self.info: EnvInfo = handle.info
+        self.spec: EnvSpec = handle.spec
         self.venv = make_vector(handle, seeds * num_envs)
-        n = self.info.num_actions
-        self._log_dtype = np.uint8 if n <= 256 else np.uint16 if n <= 65536 else np.int32
-        self._logged: list[np.ndarray] = []  # one (chunk steps, seeds·num_envs) array per chunk
-        self._replayed = np.zeros((0, seeds * num_envs), self._log_dtype)  # the log a restore replayed
+        # actions as the env takes them: (seeds·num_envs, *action shape) of the action dtype
+        self._action_shape = (seeds * num_envs,) + self.spec.action_shape
+        self._log_dtype = np.dtype(self.spec.action_dtype)
+        self._logged: list[np.ndarray] = []  # one (chunk steps, *action shape) array per chunk
+        self._replayed = np.zeros((0,) + self._action_shape, self._log_dtype)  # the log a restore replayed
 
         def act_one(state, obs, run_key, chunk_index, t, step):
             k_act = jax.random.split(_step_key(run_key, chunk_index, t))[0]
-            return agent.act(state, obs, k_act, step)
+            return deep_step.act(agent, state, obs, k_act, step)
 
         def observe_act_one(state, tr, next_obs, acc, run_key, chunk_index, t, step):
             k_obs = jax.random.split(_step_key(run_key, chunk_index, t))[1]
-            state, m = agent.observe(state, tr, k_obs, step)
+            state, metrics = deep_step.observe(agent, state, tr, k_obs, step)
             k_act = jax.random.split(_step_key(run_key, chunk_index, t + 1))[0]
-            action = agent.act(state, next_obs, k_act, step + 1)
+            action, state = deep_step.act(agent, state, next_obs, k_act, step + 1)
+            trained = metrics.pop("trained")
             acc = {
-                "loss": acc["loss"] + m["loss"] * m["trained"],
-                "q_mean": acc["q_mean"] + m["q_mean"] * m["trained"],
-                "trained": acc["trained"] + m["trained"],
-                "finite": jnp.logical_and(acc["finite"], jnp.isfinite(m["loss"])),
+                "sums": {k: acc["sums"][k] + v * trained for k, v in metrics.items()},
+                "trained": acc["trained"] + trained,
+                "finite": jnp.logical_and(acc["finite"], deep_step.all_finite(metrics)),
             }
             return state, action, acc
 
-        from qlearn.train.deep import jit, jit_once
-
-        self._init = jit_once(jax.vmap(agent.init))
+        self._init = jit_once(jax.vmap(lambda key: deep_step.init_state(agent, key)))
         self._act = jit(jax.vmap(act_one, in_axes=(0, 0, 0, None, None, None)))
         self._observe_act = jit(
             jax.vmap(observe_act_one, in_axes=(0, 0, 0, 0, 0, None, None, None)), donate_argnums=(0,)
         )
-        self._finite = jit(
-            jax.vmap(lambda p: jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)])))
-        )
+        self._finite = jit(jax.vmap(lambda state: deep_step.all_finite(agent.learner.actor_params(state.learner))))
+        self._metric_names = list(deep_step.metric_shapes(agent))
 
     def _shape(self, x: np.ndarray) -> np.ndarray:
         return x.reshape((self.seeds, self.num_envs) + x.shape[1:])
 
     def init(self, init_keys) -> HostCarry:
         obs, _ = self.venv.reset(seed=self.seed)
-        obs = self._shape(np.asarray(obs, self.info.obs_dtype))
+        obs = self._shape(np.asarray(obs, self.spec.obs_dtype))
         zeros = np.zeros((self.seeds, self.num_envs), np.float32)
         return HostCarry(self._init(init_keys), obs, zeros, zeros.astype(np.int64))
 
     def run(self, carry: HostCarry, run_keys, chunk_index: int, start_step: int, length: int):
         S, E = self.seeds, self.num_envs
-        dtype = self.info.obs_dtype
+        dtype = self.spec.obs_dtype
         state, obs = carry.agent, carry.obs
         ep_ret, ep_len = carry.episode_return.copy(), carry.episode_length.copy()
         dones = np.zeros((S, length, E), bool)
         rets = np.zeros((S, length, E), np.float32)
         lens = np.zeros((S, length, E), np.int64)
         zeros = jnp.zeros((S,))
-        acc = {"loss": zeros, "q_mean": zeros, "trained": zeros, "finite": jnp.ones((S,), bool)}
-        action = np.asarray(self._act(state, obs, run_keys, chunk_index, 0, start_step))
-        sent = np.zeros((length, S * E), self._log_dtype)
+        acc = {"sums": {k: zeros for k in self._metric_names}, "trained": zeros, "finite": jnp.ones((S,), bool)}
+        action, state = self._act(state, obs, run_keys, chunk_index, 0, start_step)
+        action = np.asarray(action)
+        sent = np.zeros((length,) + self._action_shape, self._log_dtype)
         self._logged.append(sent)
         for t in range(length):
-            sent[t] = action.reshape(-1)
-            next_obs, reward, terminated, truncated, info = self.venv.step(action.reshape(-1))
+            sent[t] = action.reshape(self._action_shape)
+            next_obs, reward, terminated, truncated, info = self.venv.step(sent[t])
             next_obs = np.asarray(next_obs, dtype)
             done = np.logical_or(terminated, truncated)
             final_obs = next_obs.copy()
@@ -175,29 +164,30 @@ class HostDriver:
         acc = jax.device_get(acc)
         count = acc["trained"]
         with np.errstate(invalid="ignore", divide="ignore"):
-            loss = np.where(count > 0, acc["loss"] / np.maximum(count, 1), np.nan)
-            q_mean = np.where(count > 0, acc["q_mean"] / np.maximum(count, 1), np.nan)
-        finite = np.logical_and(acc["finite"], np.asarray(self._finite(self.agent.params(state))))
-        eps = float(self.agent.epsilon((start_step + length) * E))
+            learned = {k: np.where(count > 0, v / np.maximum(count, 1), np.nan) for k, v in acc["sums"].items()}
+        finite = np.logical_and(acc["finite"], np.asarray(self._finite(state)))
+        exploration = jax.device_get(self.agent.actor.exploration(start_step + length))
         summary = {
-            "loss": loss, "q_mean": q_mean, "gradient_rounds": count, "epsilon": np.full((S,), eps),
-            "finite": finite, "done": dones, "episode_return": rets, "episode_length": lens,
+            "learner": learned, "exploration": {k: np.full((S,), float(v)) for k, v in exploration.items()},
+            "gradient_rounds": count, "finite": finite, "done": dones, "episode_return": rets, "episode_length": lens,
         }
         return HostCarry(state, obs, ep_ret, ep_len), summary
 
     # -- resume --------------------------------------------------------------------------------
     def action_log(self) -> np.ndarray:
-        """Every action sent so far, (vector steps, seeds·num_envs)."""
+        """Every action sent so far, (vector steps, seeds·num_envs, *action shape) of the action dtype."""
         return np.concatenate([self._replayed, *self._logged]) if self._logged else self._replayed
 
     def replay(self, carry: HostCarry, actions: np.ndarray, saved_obs: np.ndarray) -> HostCarry:
         """Put freshly reset envs back where the logged ``actions`` left them (see the module
         docstring); ``carry`` comes from :meth:`init`, its agent already restored."""
-        dtype = self.info.obs_dtype
+        dtype = self.spec.obs_dtype
         obs = None
+        # (older checkpoints logged discrete actions as uint8 / uint16: the same values)
+        actions = np.asarray(actions).astype(self._log_dtype).reshape((-1,) + self._action_shape)
         for row in actions:
-            obs, *_ = self.venv.step(row.astype(np.int64))
-        self._replayed = np.asarray(actions, self._log_dtype).reshape(-1, self.seeds * self.num_envs)
+            obs, *_ = self.venv.step(row)
+        self._replayed = actions
         self._logged = []
         if obs is None:
             return carry
@@ -210,28 +200,3 @@ class HostDriver:
                 stacklevel=3,
             )
         return carry._replace(obs=obs)
-
-
-def evaluate_gymnasium(run: Any, handle: Any, episodes: int, eval_seed: int) -> np.ndarray:
-    """Greedy returns (seeds, episodes) on ``episodes`` parallel copies of the Gymnasium env."""
-    dtype = run.env_info.obs_dtype
-    out = np.zeros((run.seeds, episodes), np.float64)
-    for s in range(run.seeds):
-        venv = make_vector(handle if handle.gym_env is None else _copied(handle), episodes)
-        obs, _ = venv.reset(seed=eval_seed)
-        ret = np.zeros(episodes)
-        alive = np.ones(episodes, bool)
-        for _ in range(MAX_EVAL_STEPS):
-            action = np.asarray(run.predict(np.asarray(obs, dtype), seed_index=s)).reshape(-1)
-            obs, reward, terminated, truncated, _ = venv.step(action)
-            ret += np.where(alive, reward, 0.0)
-            alive &= ~np.logical_or(terminated, truncated)
-            if not alive.any():
-                break
-        venv.close()
-        out[s] = ret
-    return out
-
-
-def _copied(handle: Any) -> Any:
-    return handle.__class__(**{**handle.__dict__, "gym_env": copy.deepcopy(handle.gym_env)})
