@@ -28,13 +28,14 @@ from qlearn.io.checkpoint import flatten_tree, save_checkpoint, unflatten_tree
 from qlearn.train.compile import cached, jit, options_key
 from qlearn.train.deep_eval import evaluate_deep
 from qlearn.train.deep_setup import build_agent, make_config, resolve_env
+from qlearn.train.run import RunBase
 
 DEEP_FORMAT = 2
 _ON_OBS: dict = {}  # jitted greedy_action / q_values per (function, algo, config, spec)
 
 
 @dataclass
-class DeepRun:
+class DeepRun(RunBase):
     """The result of deep training: network params per seed, episodes, metrics.
 
     ``params`` is the online network's parameter pytree with a leading seed axis (numpy);
