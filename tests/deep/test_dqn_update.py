@@ -5,7 +5,7 @@ clipping, Adam's first two steps and, for prioritized replay, the importance wei
 new priorities.
 
 ``test_learner_step_by_hand`` gives DQN's learner step (``learner.update``) hand-made batches
-and weights. ``test_composed_round_by_hand`` goes through the driver's composition
+and weights. ``test_two_gradient_steps_by_hand`` goes through the driver's composition
 (``deep_step.observe``: the actor's item into the buffer, then sample → update → new
 priorities): the batch is drawn at random (uniformly, or stratified by priority) and we do not
 rely on how the driver derives its sampling keys: every multiset of buffer slots the batch could
@@ -215,7 +215,7 @@ def test_learner_step_by_hand(case):
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_composed_round_by_hand(case):
+def test_two_gradient_steps_by_hand(case):
     opts = CASES[case]
     agent = make_agent(opts)
     state = deep_step.init_state(agent, jax.random.PRNGKey(0))._replace(learner=known_learner(agent))
