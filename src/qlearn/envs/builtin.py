@@ -1,4 +1,5 @@
-"""The built-in finite environments, registered by name (``qlearn.make(name, **kwargs)``).
+"""The built-in environments, registered by name (``qlearn.make(name, **kwargs)``): the finite
+ones here, and the JAX envs' names (``qlearn.envs.jax_envs``, built lazily).
 
 Every factory returns a :class:`~qlearn.envs.finite.FiniteEnv` whose ``spec`` is
 ``{"name": <registered name>, "kwargs": <the arguments given>}``, so ``make(**spec)`` rebuilds it.
@@ -10,6 +11,7 @@ from typing import Any
 
 from qlearn.envs.classic import MaximizationBias, RiverSwim
 from qlearn.envs.grid import GridWorld
+from qlearn.envs.jax_envs import register_jax_envs
 from qlearn.envs.registry import register
 from qlearn.envs.taxi import Taxi
 
@@ -140,3 +142,5 @@ register("maximization-bias", maximization_bias, "Sutton & Barto Ex. 6.7 maximiz
 register("riverswim", riverswim, "RiverSwim, six states (Strehl & Littman 2008); a hard-exploration chain.")
 register("sutton-barto-3.5", sutton_barto_3_5, "Sutton & Barto Ex. 3.5 5x5 gridworld with A/B jumps; continuing.")
 register("sutton-barto-4.1", sutton_barto_4_1, "Sutton & Barto Ex. 4.1 4x4 gridworld, terminal corners, -1 per step.")
+
+register_jax_envs()

@@ -30,13 +30,8 @@ def register(name: str, factory: Callable[..., Any], description: str, kind: str
 
 
 def _load_builtins() -> None:
-    # Importing the modules runs their register() calls.
+    # Importing the module runs its register() calls (the finite envs and the JAX env names).
     from qlearn.envs import builtin  # noqa: F401
-
-    if not any(e.kind == "jax" for e in _REGISTRY.values()):
-        from qlearn.envs.jax_envs import register_jax_envs
-
-        register_jax_envs()
 
 
 def list_envs() -> list[EnvEntry]:

@@ -176,7 +176,7 @@ class TabularTrainer:
             "term": jnp.asarray(succ.terminates.reshape(st.S * st.A, st.Ks)),
             "mask": jnp.asarray(mdp.action_mask),
             "init_cdf": jnp.asarray(init_cdf),
-            "start": jnp.int32(int(np.argmax(np.cumsum(mdp.initial) > 0))),
+            "start": jnp.int32(int(np.argmax(init_cdf > 0))),  # the first state that can start
             "limit": jnp.int32(self.limit),
         }
         if st.noisy:
