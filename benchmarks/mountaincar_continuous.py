@@ -24,6 +24,7 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -34,7 +35,8 @@ ZOO = dict(preset="sb3", noise_type="ornstein-uhlenbeck", noise_std=0.5, gradien
 ZOO_SCORE, SOLVED = 93.5, 90.0
 
 
-def train_with_evals(env: str, seeds: int, steps: int, every: int, episodes: int, seed: int, algo: str) -> dict:
+def train_with_evals(env: str, seeds: int, steps: int, every: int, episodes: int, seed: int, algo: str,
+                     on_eval=None) -> dict:
     from qlearn.train.deep import DeepTrainer
 
     trainer = DeepTrainer(env, algo, steps=steps, seeds=seeds, seed=seed, chunk_steps=every, **ZOO)
@@ -51,6 +53,8 @@ def train_with_evals(env: str, seeds: int, steps: int, every: int, episodes: int
         evals.append({"step": trainer.step, "train_seconds": round(clock, 1), "episodes": n,
                       "greedy_per_seed": [round(float(x), 2) for x in greedy]})
         print(env, json.dumps(evals[-1]), flush=True)
+        if on_eval is not None:  # keep what a long run measured if it is cut short
+            on_eval(evals)
     final = np.array(evals[-1]["greedy_per_seed"])
     first = []
     for s in range(seeds):
@@ -79,7 +83,7 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     start = time.perf_counter()
-    result = {"command": "python benchmarks/mountaincar_continuous.py " + " ".join(argv or []),
+    result = {"command": "python benchmarks/mountaincar_continuous.py " + " ".join(sys.argv[1:] if argv is None else argv),
               "zoo_settings": {k: list(v) if isinstance(v, tuple) else v for k, v in ZOO.items()},
               "zoo_score": ZOO_SCORE, "zoo_budget": 300_000, "solved_level": SOLVED,
               "machine": f"{os.cpu_count()} CPUs, {platform.platform()}", "uptime_before": uptime}
@@ -92,11 +96,15 @@ def main(argv=None) -> dict:
 
     if args.seeds:
         result["gymnax"] = train_with_evals("MountainCarContinuous-v0", args.seeds, args.steps, args.eval_every,
-                                            args.episodes, args.seed, args.algo)
+                                            args.episodes, args.seed, args.algo,
+                                            on_eval=lambda ev: (result.update(gymnax_partial=ev), write()))
+        result.pop("gymnax_partial", None)
         write()
     if args.host_steps:
         result["gymnasium"] = train_with_evals("gymnasium:MountainCarContinuous-v0", 1, args.host_steps,
-                                               args.eval_every, args.episodes, args.seed, args.algo)
+                                               args.eval_every, args.episodes, args.seed, args.algo,
+                                               on_eval=lambda ev: (result.update(gymnasium_partial=ev), write()))
+        result.pop("gymnasium_partial", None)
         write()
     print(json.dumps({k: result[k] for k in ("wall_seconds",)}), flush=True)
     return result

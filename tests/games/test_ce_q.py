@@ -33,6 +33,53 @@ def test_ce_lp_matches_scipy(shape):
         assert (G @ pk.ravel()).max() <= 1e-4 and pk.sum() == pytest.approx(1.0, abs=1e-5) and pk.min() >= 0
 
 
+def test_ce_lp_first_solve_rarely_needs_its_fallback():
+    """The simplex's own answer passes the check on all but a few of 500 random 5 x 5 games (half
+    with tied integer payoffs) for every objective's LP: 4 of 2,000 solves. (With an absolute
+    tolerance on the ratio test's first key and on pivot elements it was 74 of 2,000: a row with a
+    slightly larger ratio could leave, or a pivot that is zero in exact arithmetic be taken.)"""
+    from qlearn.core.correlated import CHECK_TOL, _solve
+
+    rng = np.random.default_rng(2026)
+    games = [rng.normal(size=(2, 5, 5)) for _ in range(250)] + [rng.integers(-2, 3, size=(2, 5, 5)).astype(float)
+                                                               for _ in range(250)]
+    U = jnp.asarray(np.stack(games), jnp.float32)
+    fails = 0
+    for weights in [(0.5, 0.5), (1.0, 0.0), (0.0, 1.0), None]:
+        _, ok = jax.jit(lambda U: jax.lax.map(lambda u: _solve(u[0], u[1], CHECK_TOL, weights), U))(U)
+        fails += int((~np.asarray(ok)).sum())
+    assert fails <= 8
+
+
+def test_eta_updates_reach_the_fresh_inverse_optimum():
+    """The simplex that updates B^-1 by eta matrices (refreshing every 16 pivots) ends at an
+    optimum of the same value as the one that inverts every basis afresh (refresh 1)."""
+    from qlearn.core.zero_sum import Problem, simplex_eta_jax
+
+    rng = np.random.default_rng(5)
+    m, n = 12, 20
+    A = np.concatenate([rng.uniform(0.1, 1.0, (m, n)), np.eye(m)], axis=1)
+    cost = np.concatenate([rng.uniform(0.0, 1.0, n), np.zeros(m)])
+    lp = Problem(jnp.asarray(A, jnp.float32), jnp.ones(m, jnp.float32), jnp.asarray(cost, jnp.float32), n)
+    values = []
+    for refresh in (1, 16):
+        basis, optimal, Binv = simplex_eta_jax(lp, jnp.arange(n, n + m), 1e-5, 500, refresh)
+        assert bool(optimal)
+        values.append(float(jnp.asarray(cost)[basis] @ (Binv @ lp.b)))
+    from scipy.optimize import linprog
+
+    ref = -linprog(-cost[:n], A_ub=A[:, :n], b_ub=np.ones(m), method="highs").fun
+    np.testing.assert_allclose(values, [ref, ref], rtol=1e-5)
+
+
+def test_ce_q_on_greenwald_soccer_rarely_keeps_a_stale_equilibrium():
+    """10,000 uCE-Q updates from random play on Greenwald & Hall's soccer: at most 0.1 % of the
+    equilibrium solves fall back to the state's previous one (none here; 93 before the
+    ratio-test fix, and 547 of 20,000)."""
+    run = ql.train("greenwald-soccer", algo="ce-q", steps=10_000, seeds=1, epsilon=1.0, gamma=0.9, alpha=0.5)
+    assert int(np.asarray(run.tables["ce_fallbacks"]).sum()) <= 10
+
+
 def test_ce_q_replayed_by_hand():
     rng = np.random.default_rng(7)
     S, A, B = 3, 2, 2

@@ -15,8 +15,10 @@ select one by an objective (``OBJECTIVES``):
   is the product of player 1's marginal of p_1 and player 2's of p_2 (each plays its own
   recommendation's marginal), while the values are the players' own U_i·p_i.
 
-Each is a linear program for the revised simplex of ``qlearn.core.zero_sum`` (``max c·x,
-A x ≤ b, x ≥ 0`` from the slack basis):
+Each is a linear program for the revised simplex of ``qlearn.core.zero_sum``
+(:func:`~qlearn.core.zero_sum.simplex_eta_jax`: ``max c·x, A x ≤ b, x ≥ 0`` from the slack basis,
+B^-1 updated by eta matrices and inverted afresh every ``REFRESH`` pivots and before optimality
+is declared; 3–4× faster per solve than inverting every basis, with the same answers):
 
 - the payoffs are shifted and scaled to [0, 1] (one shift and scale for both players, so the
   constraints keep their meaning);
@@ -40,13 +42,15 @@ import itertools
 
 import numpy as np
 
-from qlearn.core.zero_sum import Problem, _basic, simplex_jax
+from qlearn.core.zero_sum import Problem, simplex_eta_jax
 
 CHECK_TOL = 1e-4  # on the [0, 1]-scaled payoffs, in float32
 PIVOT_TOL = 1e-4  # smallest pivot element and reduced cost taken as nonzero (1e-5, the zero-sum
 # solver's, let f32 rounding pick pivots of ~3e-5 that are 0 in exact arithmetic: singular bases)
 NUDGE = 1e-3  # the fallback's perturbation, times the payoffs' span
 NUDGE_TOL = 5e-3  # how far from a correlated equilibrium of the original game the fallback may be
+REFRESH = 16  # pivots between fresh inverses of the basis (per solve, 5 x 5 games: 8 → 0.35 ms,
+# 16 → 0.30, 32 → 0.55: drift then costs extra pivots; 1 inverts every basis, 0.94 ms)
 OBJECTIVES = ("utilitarian", "egalitarian", "republican", "libertarian")
 
 
@@ -70,21 +74,22 @@ def ce_constraints(V1, V2):
     return jnp.concatenate([G1, G2]).reshape(-1, m * n)
 
 
-def solve_ce_jax(U1, U2, objective: str = "utilitarian"):
+def solve_ce_jax(U1, U2, objective: str = "utilitarian", refresh: int = REFRESH):
     """``(p (m, n), values (2,), ok)``: the correlated equilibrium of (U1, U2) that ``objective``
     selects (see the module docstring; for ``libertarian`` the product of the players' marginals
     of their own equilibria), each player's expected payoff (its own equilibrium's, for
-    ``libertarian``), and whether the answer passed the check."""
+    ``libertarian``), and whether the answer passed the check. ``refresh``: pivots between fresh
+    inverses of the basis (1: every basis inverted afresh)."""
     import jax.numpy as jnp
 
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if objective == "utilitarian":
-        return _checked_solve(U1, U2, (0.5, 0.5))
+        return _checked_solve(U1, U2, (0.5, 0.5), refresh)
     if objective == "egalitarian":
-        return _checked_solve(U1, U2, None)
-    p1, v1, ok1 = _checked_solve(U1, U2, (1.0, 0.0))
-    p2, v2, ok2 = _checked_solve(U1, U2, (0.0, 1.0))
+        return _checked_solve(U1, U2, None, refresh)
+    p1, v1, ok1 = _checked_solve(U1, U2, (1.0, 0.0), refresh)
+    p2, v2, ok2 = _checked_solve(U1, U2, (0.0, 1.0), refresh)
     if objective == "republican":  # the better one-player optimum among those that passed the check
         first = ok1 & (~ok2 | (v1[0] >= v2[1]))
         return jnp.where(first, p1, p2), jnp.where(first, v1, v2), ok1 | ok2
@@ -92,10 +97,10 @@ def solve_ce_jax(U1, U2, objective: str = "utilitarian"):
     return joint, jnp.stack([v1[0], v2[1]]), ok1 & ok2
 
 
-def _checked_solve(U1, U2, weights):
+def _checked_solve(U1, U2, weights, refresh: int = REFRESH):
     """One objective's solve (``weights`` (w1, w2), or None: egalitarian) with its check. Where the
-    first solve fails its check (float32 rounding led the simplex to a singular basis: 1 game in
-    400 random ones up to 5 x 5), the game is solved again with its payoffs nudged by a fixed
+    first solve fails its check (float32 rounding in an ill-conditioned basis: 4 of 2,000 solves
+    of random 5 x 5 games, over the four objectives' LPs), the game is solved again with its payoffs nudged by a fixed
     pattern of ``NUDGE`` times their span, and that answer is kept if it is a correlated
     equilibrium of the original game to within ``NUDGE_TOL``."""
     import jax
@@ -109,7 +114,7 @@ def _checked_solve(U1, U2, weights):
 
     def attempt(carry):
         k, _, _, _ = carry  # 0: the game itself; 1: the nudged game (one copy of the simplex)
-        p, ok = _solve(U1 + k * step, U2 - k * step[::-1, ::-1], CHECK_TOL, weights)
+        p, ok = _solve(U1 + k * step, U2 - k * step[::-1, ::-1], CHECK_TOL, weights, refresh)
         ok = jnp.where(k == 0, ok, _is_ce(p, U1, U2, NUDGE_TOL))
         return k + 1, p, jnp.stack([jnp.sum(p * U1), jnp.sum(p * U2)]), ok
 
@@ -130,7 +135,7 @@ def _is_ce(p, U1, U2, tol):
     return jnp.all(jnp.isfinite(flat)) & (jnp.abs(jnp.sum(flat) - 1.0) <= tol) & (jnp.max(G @ flat) <= tol)
 
 
-def _solve(U1, U2, tol, weights):
+def _solve(U1, U2, tol, weights, refresh: int = REFRESH):
     import jax.numpy as jnp
 
     m, n = U1.shape
@@ -158,8 +163,8 @@ def _solve(U1, U2, tol, weights):
     b = jnp.zeros((rows,), G.dtype).at[G.shape[0]].set(1.0)
     lp = Problem(A, b, cost, n_vars)
     basis = jnp.arange(n_vars, n_vars + rows)
-    basis, optimal = simplex_jax(lp, basis, PIVOT_TOL, 50 * (n_vars + rows), dantzig=True)
-    _, x_B, _, _ = _basic(jnp, lp, basis)
+    basis, optimal, Binv = simplex_eta_jax(lp, basis, PIVOT_TOL, 50 * (n_vars + rows), refresh)
+    x_B = Binv @ b
     p = jnp.sum(jnp.where(basis[:, None] == jnp.arange(J), x_B[:, None], 0.0), axis=0)
     total = jnp.sum(p)
     ok = optimal & jnp.all(jnp.isfinite(p)) & (jnp.min(p) >= -tol) & (jnp.abs(total - 1.0) <= tol)

@@ -237,6 +237,61 @@ def simplex_jax(lp: Problem, basis, eps: float, limit: int, dantzig: bool = Fals
     return basis, ~more
 
 
+def simplex_eta_jax(lp: Problem, basis, eps: float, limit: int, refresh: int = 16):
+    """The revised simplex of :func:`simplex_jax` (Dantzig's entering column, the lexicographic
+    ratio test) for LPs with dozens of rows (the correlated equilibria's), keeping ``B^-1`` in
+    the loop and updating it after each pivot by the pivot's elementary (eta) matrix, one rank-one
+    update, instead of inverting the new basis afresh (a Gauss-Jordan loop of one step per row).
+    Rounding from the updates is bounded by inverting afresh every ``refresh`` pivots and
+    whenever the updated inverse finds no improving column: the basis is only called optimal on
+    a fresh inverse, so the answer is the one a fresh revised simplex would certify.
+
+    Returns ``(basis, optimal, Binv)``, ``Binv`` fresh when ``optimal``."""
+    import jax
+    import jax.numpy as jnp
+
+    A, b, cost = lp.A, lp.b, lp.cost
+    m, total = A.shape
+    rows, cols = jnp.arange(m), jnp.arange(total)
+    zero = 1e-12 if A.dtype == jnp.float64 else 1e-6
+
+    def fresh(basis):
+        return _inverse(jnp, A[:, basis])
+
+    def body(c):
+        basis, Binv, age, _, i = c
+        x_B = Binv @ b
+        reduced = cost - (cost[basis] @ Binv) @ A
+        basic = jnp.any(basis[:, None] == cols, axis=0)
+        cand = (reduced > eps) & ~basic
+        has = jnp.any(cand)
+        j = jnp.argmax(jnp.where(cand, reduced, -jnp.inf))
+        col = Binv @ A[:, j]
+        ok = col > eps * jnp.maximum(1.0, jnp.max(jnp.abs(col)))  # relative: B^-1's rounding scales with it
+        safe = jnp.where(ok, col, 1.0)
+        # Lexicographic ratio test. Its first key, the ratio x_B / col, ties only where it is
+        # equal: x_B values within rounding (``zero``) of 0, degenerate rows, count as 0 and tie exactly,
+        # other ratios are compared as they are (a tolerance there lets a row with a slightly
+        # larger ratio leave, and another row's x_B goes negative by that excess times its col,
+        # which ill-conditioned bases make large); the further keys, rows of B^-1 / col, use ``eps``.
+        keep = ok
+        for k, key in enumerate([jnp.where(x_B <= zero, 0.0, x_B)] + [Binv[:, k] for k in range(m)]):
+            q = jnp.where(keep, key / safe, jnp.inf)
+            keep = keep & (q <= jnp.min(q) + (0.0 if k == 0 else eps))
+        r = jnp.argmax(keep)
+        pivot_row = Binv[r] / col[r]
+        updated = Binv - jnp.outer(jnp.where(rows == r, col - 1.0, col), pivot_row)
+        basis = jnp.where(has, jnp.where(rows == r, j, basis), basis)
+        need = jnp.where(has, age + 1 >= refresh, age > 0)  # a stale inverse found no improving column
+        Binv = jax.lax.cond(need, fresh, lambda _: jnp.where(has, updated, Binv), basis)
+        age = jnp.where(need, 0, jnp.where(has, age + 1, age))
+        return basis, Binv, age, has | need, i + 1
+
+    init = (basis, fresh(basis), jnp.int32(0), jnp.bool_(True), jnp.int32(0))
+    basis, Binv, _, more, _ = jax.lax.while_loop(lambda c: c[3] & (c[4] < limit), body, init)
+    return basis, ~more, Binv
+
+
 def _run_jax(M):
     import jax.numpy as jnp
 
