@@ -109,3 +109,28 @@ def test_continuous_agents_reuse_their_program_across_run_time_values(algo):
     for x, y in zip(_params(after), _params(alone)):
         np.testing.assert_array_equal(x, y)
     assert any(not np.array_equal(x, y) for x, y in zip(_params(first), _params(after)))
+
+
+def test_hdqn_reuses_its_program_across_run_time_values():
+    """h-DQN: another learning rate, γ, τ and meta ε schedule (both levels' learners read them)
+    compile nothing and give bit for bit the run compiled alone; the two runs differ."""
+    tiny = dict(net_arch=(16,), buffer_size=400, meta_buffer_size=200, learning_starts=64, batch_size=16, train_freq=8,
+                gradient_steps=2, target_update_interval=50, controller_anneal=50)
+    a = dict(learning_rate=1e-3, gamma=0.9, tau=1.0, exploration_final_eps=0.1)
+    b = dict(learning_rate=3e-3, gamma=0.8, tau=0.5, exploration_final_eps=0.3, exploration_initial_eps=0.7,
+             exploration_fraction=0.3)
+
+    def train(hp):
+        return train_deep("chain-jax", "h-dqn", steps=400, seeds=2, seed=1, chunk_steps=200, **{**tiny, **hp})
+
+    deep_driver._PROGRAMS.clear()
+    alone = train(b)
+    deep_driver._PROGRAMS.clear()
+    first = train(a)
+    (program,) = deep_driver._PROGRAMS.values()
+    after = train(b)
+    assert len(deep_driver._PROGRAMS) == 1 and program[1]._cache_size() == 1
+    for x, y in zip(_params(after), _params(alone)):
+        np.testing.assert_array_equal(x, y)
+    assert any(not np.array_equal(x, y) for x, y in zip(_params(first), _params(after)))
+    assert after.config["gamma"] == b["gamma"]

@@ -34,7 +34,7 @@ observation is 1 (≥ 0.5). ``goals="auto"``: the env's ``goal_features`` where 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -101,6 +101,12 @@ class HDQNConfig:
     success_window: int = field(default=100, metadata=_help("Attempts a goal's running success rate averages over."))
     goals: Any = field(default="auto", metadata=_help("Observation entries that are goals (a list of indices), or auto: the env's goal_features, else every entry.", "auto|I,J,..."))
 
+    # Read by the agent only as JAX values: inputs of the compiled program, one per seed, so a
+    # run or a sweep that changes only these compiles nothing (``qlearn.train.deep_setup``).
+    run_time: ClassVar[tuple[str, ...]] = (
+        "learning_rate", "gamma", "tau", "exploration_fraction", "exploration_initial_eps", "exploration_final_eps",
+    )
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", check_net_arch(self.net_arch))
         check_range("meta_buffer_size", self.meta_buffer_size, 1, integer=True)
@@ -131,9 +137,16 @@ class HDQNConfig:
         self.level_config(self.buffer_size)  # the shared fields, checked as DQN checks them
 
     def level_config(self, buffer_size: int) -> DQNConfig:
-        """The one-step DQN configuration each level's learner runs with."""
-        return DQNConfig(**{name: getattr(self, name) for name in _SHARED}, buffer_size=buffer_size, n_step=1,
-                         dueling=False, prioritized=False, distributional=False, torso="mlp")
+        """The one-step DQN configuration each level's learner runs with. Inside a compiled program
+        the run-time fields are JAX values: they go into the level's config as they are (checked
+        already, on this config's own values, when it was made)."""
+        shared = {name: getattr(self, name) for name in _SHARED}
+        traced = {name: v for name, v in shared.items() if name in self.run_time and not isinstance(v, (int, float))}
+        level = DQNConfig(**{k: v for k, v in shared.items() if k not in traced}, buffer_size=buffer_size, n_step=1,
+                          dueling=False, prioritized=False, distributional=False, torso="mlp")
+        for name, value in traced.items():
+            object.__setattr__(level, name, value)
+        return level
 
     def goal_features(self, spec: EnvSpec) -> tuple[int, ...]:
         """The goals' observation entries for an env of ``spec``; one sentence if they do not fit."""
