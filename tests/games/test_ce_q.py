@@ -205,3 +205,14 @@ def test_a_bad_objective_is_one_sentence():
 
     with pytest.raises(QLearnError, match="objective"):
         ql.train("chicken", algo="ce-q", steps=10, objective="monarchist")
+
+
+def test_eta_simplex_stops_not_optimal_on_an_unbounded_lp():
+    """max x_0 with x_0 − x_1 ≤ 1: x_0 enters, then x_1 improves with no positive column entry;
+    the loop stops and says the LP was not solved (no pivot on a non-positive element)."""
+    from qlearn.core.zero_sum import Problem, simplex_eta_jax
+
+    A = jnp.asarray([[1.0, -1.0, 1.0]], jnp.float32)
+    lp = Problem(A, jnp.ones(1, jnp.float32), jnp.asarray([1.0, 1.0, 0.0], jnp.float32), 2)
+    basis, optimal, _ = simplex_eta_jax(lp, jnp.asarray([2]), 1e-5, 50)
+    assert not bool(optimal) and int(basis[0]) == 0

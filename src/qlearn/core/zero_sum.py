@@ -246,7 +246,8 @@ def simplex_eta_jax(lp: Problem, basis, eps: float, limit: int, refresh: int = 1
     whenever the updated inverse finds no improving column: the basis is only called optimal on
     a fresh inverse, so the answer is the one a fresh revised simplex would certify.
 
-    Returns ``(basis, optimal, Binv)``, ``Binv`` fresh when ``optimal``."""
+    Returns ``(basis, optimal, Binv)``, ``Binv`` fresh when ``optimal``; an improving column with
+    no positive entry (an unbounded LP, or rounding) stops the loop, not optimal."""
     import jax
     import jax.numpy as jnp
 
@@ -259,7 +260,7 @@ def simplex_eta_jax(lp: Problem, basis, eps: float, limit: int, refresh: int = 1
         return _inverse(jnp, A[:, basis])
 
     def body(c):
-        basis, Binv, age, _, i = c
+        basis, Binv, age, _, i, _ = c
         x_B = Binv @ b
         reduced = cost - (cost[basis] @ Binv) @ A
         basic = jnp.any(basis[:, None] == cols, axis=0)
@@ -279,17 +280,19 @@ def simplex_eta_jax(lp: Problem, basis, eps: float, limit: int, refresh: int = 1
             q = jnp.where(keep, key / safe, jnp.inf)
             keep = keep & (q <= jnp.min(q) + (0.0 if k == 0 else eps))
         r = jnp.argmax(keep)
+        stuck = has & ~jnp.any(ok)
+        has = has & ~stuck
         pivot_row = Binv[r] / col[r]
         updated = Binv - jnp.outer(jnp.where(rows == r, col - 1.0, col), pivot_row)
         basis = jnp.where(has, jnp.where(rows == r, j, basis), basis)
-        need = jnp.where(has, age + 1 >= refresh, age > 0)  # a stale inverse found no improving column
+        need = jnp.where(has, age + 1 >= refresh, (age > 0) & ~stuck)  # a stale inverse found no improving column
         Binv = jax.lax.cond(need, fresh, lambda _: jnp.where(has, updated, Binv), basis)
         age = jnp.where(need, 0, jnp.where(has, age + 1, age))
-        return basis, Binv, age, has | need, i + 1
+        return basis, Binv, age, has | need, i + 1, stuck
 
-    init = (basis, fresh(basis), jnp.int32(0), jnp.bool_(True), jnp.int32(0))
-    basis, Binv, _, more, _ = jax.lax.while_loop(lambda c: c[3] & (c[4] < limit), body, init)
-    return basis, ~more, Binv
+    init = (basis, fresh(basis), jnp.int32(0), jnp.bool_(True), jnp.int32(0), jnp.bool_(False))
+    basis, Binv, _, more, _, stuck = jax.lax.while_loop(lambda c: c[3] & (c[4] < limit), body, init)
+    return basis, ~more & ~stuck, Binv
 
 
 def _run_jax(M):
