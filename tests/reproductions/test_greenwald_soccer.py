@@ -8,7 +8,7 @@ Q(s, S, stick), in numbers:
   into A's goal);
 - CE-Q in a zero-sum game: the correlated equilibrium it backs up has the minimax value of its
   Q-table in every state (uCE-Q's values are Foe-Q's).
-Full budget (1M steps; the CE-Q objectives 25k): ``benchmarks/results/greenwald_soccer.json``.
+Full budget (1M steps, every learner): ``benchmarks/results/greenwald_soccer.json``.
 """
 
 from __future__ import annotations
