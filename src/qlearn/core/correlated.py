@@ -18,7 +18,8 @@ select one by an objective (``OBJECTIVES``):
 Each is a linear program for the revised simplex of ``qlearn.core.zero_sum``
 (:func:`~qlearn.core.zero_sum.simplex_eta_jax`: ``max c·x, A x ≤ b, x ≥ 0`` from the slack basis,
 B^-1 updated by eta matrices and inverted afresh every ``REFRESH`` pivots and before optimality
-is declared; 3–4× faster per solve than inverting every basis, with the same answers):
+is declared; 2.5–3.7× faster per solve than inverting every basis, the answers as accurate:
+``benchmarks/ce_lp_speed.py``):
 
 - the payoffs are shifted and scaled to [0, 1] (one shift and scale for both players, so the
   constraints keep their meaning);
@@ -45,12 +46,14 @@ import numpy as np
 from qlearn.core.zero_sum import Problem, simplex_eta_jax
 
 CHECK_TOL = 1e-4  # on the [0, 1]-scaled payoffs, in float32
-PIVOT_TOL = 1e-4  # smallest pivot element and reduced cost taken as nonzero (1e-5, the zero-sum
-# solver's, let f32 rounding pick pivots of ~3e-5 that are 0 in exact arithmetic: singular bases)
+PIVOT_TOL = 1e-4  # smallest reduced cost taken as nonzero, and smallest pivot element relative to
+# the pivot column's largest (absolute 1e-5, then 1e-4, let f32 rounding pick pivots that are 0 in
+# exact arithmetic: singular bases)
 NUDGE = 1e-3  # the fallback's perturbation, times the payoffs' span
 NUDGE_TOL = 5e-3  # how far from a correlated equilibrium of the original game the fallback may be
-REFRESH = 16  # pivots between fresh inverses of the basis (per solve, 5 x 5 games: 8 → 0.35 ms,
-# 16 → 0.30, 32 → 0.55: drift then costs extra pivots; 1 inverts every basis, 0.94 ms)
+REFRESH = 16  # pivots between fresh inverses of the basis (uCE per solve on random Gaussian 5 x 5
+# games, one run beside other work: 8 → 0.35 ms, 16 → 0.30, 32 → 0.55, drift then costing extra
+# pivots; 1, every basis inverted afresh, 0.94)
 OBJECTIVES = ("utilitarian", "egalitarian", "republican", "libertarian")
 
 
