@@ -198,3 +198,14 @@ def test_a_learner_defined_here_trains_through_ql_train(registered_test_learner,
     back = ql.load(tmp_path / "run")
     np.testing.assert_array_equal(back.q, run.q)
     np.testing.assert_array_equal(np.asarray(back.trainer.state.learner.carry["updates"]), [1000, 1000])
+
+
+def test_double_q_with_ucb_exploration_and_a_constant_step_size():
+    """UCB exploration makes Double Q keep visit counts; its constant α must still be read from the
+    schedule at the step's time (mutmut: a mutant passing no clock survived, and crashed this
+    configuration). Both seeds' greedy policies reach the optimum 0.81 of the 4 x 4 grid (γ 0.9)."""
+    import qlearn as ql
+
+    run = ql.train("gridworld", algo="double-q", exploration="ucb", alpha=0.5, steps=20_000, seeds=2)
+    optimum = ql.solve("gridworld", gamma=run.config["gamma"]).value
+    np.testing.assert_allclose(run.evaluate(exact=True), [optimum, optimum], atol=1e-9)

@@ -297,7 +297,7 @@ def test_action_noise_spellings():
         TD3Config(noise_type="ou")
     for kwargs, word in ((dict(policy_delay=0), "policy_delay"), (dict(target_noise_clip=-1), "target_noise_clip"),
                          (dict(tau=0), "tau"), (dict(n_critics=0), "n_critics")):
-        with pytest.raises(QLearnError, match=word):
+        with pytest.raises(QLearnError, match=rf"\b{word}\b"):  # the parameter's own name, not a longer one
             TD3Config(**kwargs)
 
 

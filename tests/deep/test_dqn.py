@@ -42,16 +42,20 @@ def test_registry_and_config_fields_documented():
         (dict(double="yes"), "double"),
         (dict(v_min=1.0, v_max=0.0), "v_max"),
         (dict(tau=0.0), "tau"),
+        (dict(batch_size=2.5), "batch_size"),  # (mutmut: the integer check of batch_size survived)
+        (dict(max_grad_norm=-1.0), "max_grad_norm"),  # (no test gave a negative clip norm)
     ],
 )
 def test_config_validation(kwargs, word):
-    with pytest.raises(QLearnError, match=word):
+    with pytest.raises(QLearnError, match=rf"\b{word}\b"):
         DQNConfig(**kwargs)
 
 
 def test_pqn_config_validation():
     with pytest.raises(QLearnError, match="num_minibatches"):
         PQNConfig(num_envs=3, num_steps=5, num_minibatches=4)
+    with pytest.raises(QLearnError, match=r"\blr_linear_decay\b"):
+        PQNConfig(lr_linear_decay="yes")
 
 
 def test_unknown_hyperparameter_and_zoo_spellings():

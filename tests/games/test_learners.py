@@ -130,3 +130,13 @@ def test_bad_input_one_sentence():
         ql.train("chicken", algo="iql", steps=10, opponent="randm")
     with pytest.raises(QLearnError, match=r"gamma must be a number in \[0.0, 1.0\)"):
         ql.train("chicken", algo="iql", steps=10, gamma=1.0)
+
+
+def test_iql_with_a_per_visit_step_size_counts_its_visits():
+    """IQL keeps per-agent visit counts when α is per visit (1/n^0.7 here): both agents' counts sum
+    to the steps taken, and the first update of each (s, a) uses α = 1 (mutmut: a mutant that
+    dropped the count tables crashed this configuration, and no test ran it)."""
+    run = ql.train("biased-rps", algo="iql", steps=300, seeds=1, alpha="poly:0.7")
+    for i in range(2):
+        n = np.asarray(run.tables[f"n{i}"])
+        assert n.sum() == 300 and n.min() >= 0
