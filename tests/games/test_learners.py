@@ -133,9 +133,9 @@ def test_bad_input_one_sentence():
 
 
 def test_iql_with_a_per_visit_step_size_counts_its_visits():
-    """IQL keeps per-agent visit counts when α is per visit (1/n^0.7 here): both agents' counts sum
-    to the steps taken, and the first update of each (s, a) uses α = 1 (mutmut: a mutant that
-    dropped the count tables crashed this configuration, and no test ran it)."""
+    """IQL keeps per-agent visit counts when α is per visit (1/n^0.7 here): each agent's counts sum
+    to the steps taken (mutmut: a mutant that dropped the count tables crashed this configuration,
+    and no test ran it)."""
     run = ql.train("biased-rps", algo="iql", steps=300, seeds=1, alpha="poly:0.7")
     for i in range(2):
         n = np.asarray(run.tables[f"n{i}"])
