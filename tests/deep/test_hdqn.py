@@ -291,3 +291,10 @@ def test_a_finite_env_name_says_to_use_the_tabular_learner():
     twin h-q there: tests/hierarchy/test_h_q.py)."""
     with pytest.raises(QLearnError, match="'hdqn-chain' is a finite env, for the tabular algorithms"):
         ql.train("hdqn-chain", algo="dqn", steps=100)
+
+
+def test_a_numpy_learning_rate_is_checked_like_a_float():
+    """Only values traced inside the compiled program skip the level config's check: a NumPy
+    float32 is checked (it was once taken for a traced value and let through)."""
+    with pytest.raises(QLearnError, match="learning_rate must be a number"):
+        HDQNConfig(learning_rate=np.float32(-1.0))

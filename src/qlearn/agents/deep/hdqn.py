@@ -141,7 +141,7 @@ class HDQNConfig:
         the run-time fields are JAX values: they go into the level's config as they are (checked
         already, on this config's own values, when it was made)."""
         shared = {name: getattr(self, name) for name in _SHARED}
-        traced = {name: v for name, v in shared.items() if name in self.run_time and not isinstance(v, (int, float))}
+        traced = {name: v for name, v in shared.items() if name in self.run_time and isinstance(v, jax.core.Tracer)}
         level = DQNConfig(**{k: v for k, v in shared.items() if k not in traced}, buffer_size=buffer_size, n_step=1,
                           dueling=False, prioritized=False, distributional=False, torso="mlp")
         for name, value in traced.items():
