@@ -147,3 +147,47 @@ def test_gymnasium_actor_stores_true_final_observations():
     assert np.all((np.abs(x) > 2.4) | (np.abs(theta) > 12 * 2 * np.pi / 360))
     np.testing.assert_allclose(items.discount[~ended], 0.99, rtol=1e-6)
     assert sum(stats["lengths"]) <= 120 and stats["returns"] == [float(n) for n in stats["lengths"]]
+
+
+def test_actors_and_learner_compile_one_program_whatever_their_values():
+    """ε, γ and the learning rate are inputs of the Ape-X programs, not constants: actors with
+    other ε, and a learner with another learning rate, lower to the same program (so the
+    persistent compilation cache serves them all), and the ε an actor was given is the one
+    its program acts with (ε = 0: every action greedy; ε = 1: uniform)."""
+    from qlearn.distributed.trainer import ApexTrainer
+
+    config = ApexConfig(actors=2, **{**SMALL, "n_step": 1, "rollout_length": 40})
+    handle = resolve_env("CartPole-v1")
+    spec = handle.spec.to_json()
+    sinks = [_Sink(), _Sink()]
+    greedy, uniform = (ActorWorker(0, eps, config_dict(config), "CartPole-v1", spec, 1000, 0, 0, sink)
+                       for eps, sink in zip((0.0, 1.0), sinks))
+    agent = make_dqn(dqn_config(config), handle.spec, 1000)
+    state = agent.learner.init(jax.random.PRNGKey(1))
+    ls = jax.tree.map(jnp.asarray, jax.device_get(state))
+
+    def text(actor):
+        return actor._rollout.lower(actor.values, ls, actor.actor_state, actor.env_state, actor.obs,
+                                    jax.random.PRNGKey(0), 0).as_text()
+
+    assert float(greedy.values["exploration_final_eps"]) == 0.0 and float(uniform.values["exploration_final_eps"]) == 1.0
+    assert text(greedy) == text(uniform)
+    agrees = []
+    for actor, sink in zip((greedy, uniform), sinks):
+        actor.run(jax.device_get(state), 1)
+        items, _ = sink.sent[0]
+        q = np.asarray(jax.jit(agent.q_values)(state.params, items.obs))
+        agrees.append(np.mean(items.action == q.argmax(1)))
+    assert agrees[0] == 1.0 and 0.25 < agrees[1] < 0.75  # 40 uniform actions of 2
+
+    server = ReplayServer(config_dict(config), spec, 1000, 0)
+    items, td = sinks[0].sent[0]
+    server.add(items, td)
+    batch, _, weights = server.sample(100, 0)
+    lowered = []
+    for lr in (1e-3, 5e-4):
+        t = ApexTrainer("CartPole-v1", steps=1000, learning_rate=lr, **SMALL)
+        assert float(t._values["learning_rate"]) == pytest.approx(lr)
+        lowered.append(t._update.lower(t._values, t.learner_state, jax.tree.map(jnp.asarray, batch),
+                                       jnp.asarray(weights), jax.random.PRNGKey(0), jnp.int32(100)).as_text())
+    assert lowered[0] == lowered[1]

@@ -19,6 +19,13 @@ copy of them:
   learner's TD errors back. Every ``snapshot_interval`` items it writes its state to its
   snapshot directory (atomic, the checkpoint format), and a restarted replay actor (Ray runs
   ``__init__`` again) starts from that snapshot.
+
+Compiling: the DQN agent of every program here is built inside it from DQN's run-time values
+(``DQNConfig.run_time``: ε, γ, the learning rate, τ; ``qlearn.train.deep_setup``), which are
+the program's inputs. So the N actors, whose ε differ, and a later run that changes only those
+values, compile the same programs, and with JAX's persistent compilation cache on in the driver
+(``qlearn.enable_compile_cache``; ``qlearn train`` turns it on) every process uses the driver's
+cache directory: what one process compiled, the others load.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ from qlearn.io.checkpoint import META_NAME, flatten_tree, load_checkpoint, save_
 from qlearn.replay import uniform
 from qlearn.train import compile as _compile
 from qlearn.train.compile import jit
+from qlearn.train.deep_setup import agent_builder, run_time_values
 
 SNAPSHOT_FORMAT = 1
 
@@ -51,11 +59,21 @@ def td_errors(agent: Any, learner_state: Any, items: Any) -> jax.Array:
     return td
 
 
-def _use_options(options: dict | None) -> None:
-    """The driver's XLA options (the tests compile at level 0) in this process too."""
+def _use_options(options: dict | None, cache_dir: str | None = None) -> None:
+    """The driver's XLA options (the tests compile at level 0) and its persistent compilation
+    cache directory (None: off) in this process too."""
     if options is not None and options != _compile.COMPILER_OPTIONS:
         _compile.COMPILER_OPTIONS.clear()
         _compile.COMPILER_OPTIONS.update(options)
+    if cache_dir:
+        from qlearn.backend import enable_compile_cache
+
+        enable_compile_cache(cache_dir)
+
+
+def values_of(config: Any) -> dict[str, jax.Array]:
+    """The run-time values of a DQN Config (one stream: scalars), the inputs of its programs."""
+    return {k: jnp.asarray(v[0]) for k, v in run_time_values(config, 1).items()}
 
 
 def _call(target: Any, method: str, *args: Any) -> Any:
@@ -72,9 +90,10 @@ class ActorWorker:
     """Ape-X actor ``index``: ``run(learner_state, rollouts)`` steps its envs and sends items."""
 
     def __init__(self, index: int, epsilon: float, config: dict, env: str | None, spec: dict, total_steps: int,
-                 seed: int, incarnation: int, replay: Any, gym_env: Any = None, compiler_options: dict | None = None) -> None:
+                 seed: int, incarnation: int, replay: Any, gym_env: Any = None, compiler_options: dict | None = None,
+                 cache_dir: str | None = None) -> None:
         prepare_for_deep(1)  # before this process starts JAX's backend
-        _use_options(compiler_options)
+        _use_options(compiler_options, cache_dir)
         from qlearn.distributed.config import ApexConfig, dqn_config
         from qlearn.train.deep_setup import resolve_env
 
@@ -87,13 +106,17 @@ class ActorWorker:
         self.agent = make_dqn(self.config, self.spec, total_steps)
         # the learner's own functions (one env stream), for the priorities
         self.learner_agent = make_dqn(self.learner_config, self.spec, total_steps)
+        # ... and both as built inside the programs, from the run-time values (the ε among them)
+        self._build = agent_builder("dqn", self.config, self.spec, total_steps)
+        self._build_learner = agent_builder("dqn", self.learner_config, self.spec, total_steps)
+        self.values, self.learner_values = values_of(self.config), values_of(self.learner_config)
         self.handle = resolve_env(gym_env if gym_env is not None else env)
         self.key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), 1 + index), incarnation)
         self.vec_step = 0
         self.actor_state = self.agent.actor.init(jax.random.fold_in(self.key, 1))
         self.episode_return = np.zeros(self.num_envs, np.float32)
         self.episode_length = np.zeros(self.num_envs, np.int64)
-        self._priorities = jit(lambda ls, items: td_errors(self.learner_agent, ls, items))
+        self._priorities = jit(lambda values, ls, items: td_errors(self._build_learner(values), ls, items))
         if self.handle.kind == "jax":
             self._init_jax()
         else:
@@ -101,11 +124,12 @@ class ActorWorker:
 
     # -- JAX envs: one jitted scan per rollout -------------------------------------------------
     def _init_jax(self) -> None:
-        env, params, agent, E = self.handle.jax_env, self.handle.jax_params, self.agent, self.num_envs
+        env, params, build, E = self.handle.jax_env, self.handle.jax_params, self._build, self.num_envs
         obs, self.env_state = jax.vmap(env.reset, (0, None))(jax.random.split(jax.random.fold_in(self.key, 2), E), params)
         self.obs = obs
 
-        def rollout(learner_state, actor_state, env_state, obs, key, start):
+        def rollout(values, learner_state, actor_state, env_state, obs, key, start):
+            agent = build(values)
             actor_params = agent.learner.actor_params(learner_state)
 
             def body(c, xs):
@@ -129,19 +153,23 @@ class ActorWorker:
 
     def _run_jax(self, learner_state, key):
         (self.actor_state, self.env_state, self.obs), (items, reward, done) = self._rollout(
-            learner_state, self.actor_state, self.env_state, self.obs, key, self.vec_step)
+            self.values, learner_state, self.actor_state, self.env_state, self.obs, key, self.vec_step)
         return items, np.asarray(reward), np.asarray(done)
 
     # -- Gymnasium envs: a SyncVectorEnv stepped from Python -----------------------------------
     def _init_gymnasium(self, env_seed: int) -> None:
         from qlearn.train.host import make_vector
 
-        agent = self.agent
+        build = self._build
         self.venv = make_vector(self.handle, self.num_envs)
         obs, _ = self.venv.reset(seed=env_seed)
         self.obs = np.asarray(obs, self.spec.obs_dtype)
-        self._act = jit(lambda ls, s, o, k, t: agent.actor.act(agent.learner.actor_params(ls), s, o, k, t))
-        self._observe = jit(lambda s, tr, t: agent.actor.observe(s, tr, t)[:2])
+        def act(values, ls, s, o, k, t):
+            agent = build(values)
+            return agent.actor.act(agent.learner.actor_params(ls), s, o, k, t)
+
+        self._act = jit(act)
+        self._observe = jit(lambda values, s, tr, t: build(values).actor.observe(s, tr, t)[:2])
 
     def _run_gymnasium(self, learner_state, key):
         dtype, out, rewards, dones = self.spec.obs_dtype, [], [], []
@@ -149,7 +177,7 @@ class ActorWorker:
         for t in range(self.rollout_length):
             k = jax.random.fold_in(key, t)
             step = self.vec_step + t
-            action, self.actor_state = self._act(learner_state, self.actor_state, self.obs, k, step)
+            action, self.actor_state = self._act(self.values, learner_state, self.actor_state, self.obs, k, step)
             action = np.asarray(action).reshape(action_shape)
             next_obs, reward, terminated, truncated, info = self.venv.step(action)
             next_obs = np.asarray(next_obs, dtype)
@@ -159,7 +187,7 @@ class ActorWorker:
                 final_obs[i] = np.asarray(info["final_obs"][i], dtype)
             reward = np.asarray(reward, np.float32)
             tr = Transition(self.obs, action, reward, np.asarray(terminated), np.asarray(truncated), final_obs)
-            self.actor_state, items = self._observe(self.actor_state, tr, step)
+            self.actor_state, items = self._observe(self.values, self.actor_state, tr, step)
             out.append(items)
             rewards.append(reward)
             dones.append(done)
@@ -183,7 +211,7 @@ class ActorWorker:
             # DQN's window yields items from vector step n_step - 1 on: drop the first ones
             skip = max(self.config.n_step - 1 - self.vec_step, 0)
             items = jax.tree.map(lambda x: x[skip:].reshape((-1,) + x.shape[2:]), items)
-            td = self._priorities(learner_state, items)
+            td = self._priorities(self.learner_values, learner_state, items)
             _call(self.replay, "add", jax.device_get(items), np.asarray(td))
             for t in range(reward.shape[0]):
                 self.episode_return += reward[t]
@@ -199,16 +227,16 @@ class ActorWorker:
 
     def priorities_of(self, learner_state: Any, items: Any) -> np.ndarray:
         """The TD errors this actor sends with ``items`` (for tests)."""
-        return np.asarray(self._priorities(jax.tree.map(jnp.asarray, learner_state), items))
+        return np.asarray(self._priorities(self.learner_values, jax.tree.map(jnp.asarray, learner_state), items))
 
 
 class ReplayServer:
     """The replay actor: the prioritized buffer, sampled by the learner, filled by the actors."""
 
     def __init__(self, config: dict, spec: dict, total_steps: int, seed: int, snapshot_dir: str | None = None,
-                 initial: dict | None = None, compiler_options: dict | None = None) -> None:
+                 initial: dict | None = None, compiler_options: dict | None = None, cache_dir: str | None = None) -> None:
         prepare_for_deep(1)
-        _use_options(compiler_options)
+        _use_options(compiler_options, cache_dir)
         from qlearn.distributed.config import ApexConfig, dqn_config
 
         apex = ApexConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.items()})

@@ -40,7 +40,7 @@ from qlearn.agents.deep.common import config_dict
 from qlearn.agents.deep.dqn import make_dqn
 from qlearn.backend import prepare_for_deep
 from qlearn.distributed import cluster
-from qlearn.distributed.apex import ActorWorker, ReplayServer
+from qlearn.distributed.apex import ActorWorker, ReplayServer, values_of
 from qlearn.distributed.config import ApexConfig, actor_epsilons, dqn_config
 from qlearn.errors import QLearnError, check_range, unknown_name
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
@@ -48,6 +48,7 @@ from qlearn.train import compile as _compile
 from qlearn.train.compile import jit
 from qlearn.train.deep import DeepRun, resolve_env
 from qlearn.train.deep_run import run_from_checkpoint
+from qlearn.train.deep_setup import agent_builder
 
 APEX_FORMAT = 1
 QUEUED = 2  # run() tasks queued per actor: it starts the next rollout while the driver trains
@@ -116,7 +117,10 @@ class ApexTrainer:
         self.epsilons = actor_epsilons(self.config)
         init_key, self.run_key = jax.random.split(jax.random.PRNGKey(self.seed))
         self.learner_state = self.agent.learner.init(init_key)
-        self._update = jit(self.agent.learner.update)
+        # DQN's learner step built from the run-time values (inputs, not constants: apex.py)
+        build = agent_builder("dqn", self.learner_config, self.env.spec, self.steps)
+        self._values = values_of(self.learner_config)
+        self._update = jit(lambda values, *args: build(values).learner.update(*args))
         self.env_steps = 0  # collected by all actors
         self.rounds = 0  # learner rounds (gradient_steps minibatches each)
         self.replaced = 0
@@ -143,7 +147,7 @@ class ApexTrainer:
         initial = None if self._initial_replay is None else ray.put(self._initial_replay)
         self.replay = ray.remote(ReplayServer).options(num_cpus=share, max_restarts=-1, max_task_retries=-1).remote(
             self._config_json, self.env.spec.to_json(), self.steps, self.seed, self._snapshot_dir, initial,
-            dict(_compile.COMPILER_OPTIONS))
+            dict(_compile.COMPILER_OPTIONS), jax.config.jax_compilation_cache_dir)
         self._initial_replay = None
         self._publish()
         self._incarnation = [0] * n
@@ -162,7 +166,7 @@ class ApexTrainer:
         incarnation = self._incarnation[i] + 1000 * self.chunk_index
         self._actors[i] = ray.remote(ActorWorker).options(num_cpus=self._cpus, max_restarts=0).remote(
             i, self.epsilons[i], self._config_json, self.env.name, self.env.spec.to_json(), self.steps, self.seed,
-            incarnation, self.replay, gym_env, dict(_compile.COMPILER_OPTIONS))
+            incarnation, self.replay, gym_env, dict(_compile.COMPILER_OPTIONS), jax.config.jax_compilation_cache_dir)
         for _ in range(QUEUED):
             self._submit(i)
 
@@ -271,7 +275,7 @@ class ApexTrainer:
         if self.rounds + 1 < self._rounds_allowed():  # the next round's batches come while this one trains
             self._prefetch = self.replay.sample.remote(self.env_steps, self.rounds + 1)
         key = jax.random.fold_in(self.run_key, self.rounds)
-        self.learner_state, td, metrics = self._update(self.learner_state, batch, jnp.asarray(weights), key,
+        self.learner_state, td, metrics = self._update(self._values, self.learner_state, batch, jnp.asarray(weights), key,
                                                        jnp.int32(self.env_steps))
         self.replay.update_priorities.remote(idx, np.asarray(td))
         metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
