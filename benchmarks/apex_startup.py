@@ -8,7 +8,7 @@ Each row is a fresh Python process that trains ``--steps`` env steps of Ape-X DQ
 
 - ``no cache``: every process compiles its programs (the driver's learner step, each actor's
   rollout and priorities, the replay actor's programs);
-- ``cache, cold``: the same with an empty cache directory (``qlearn.enable_compile_cache``);
+- ``cache, cold``: the same with an empty cache directory (``qlearn.backend.enable_compile_cache``);
 - ``cache, warm, other values``: the next run in that directory, with another learning rate,
   γ and actor ε (the run-time values): it compiles nothing that the first run compiled.
 
@@ -40,7 +40,8 @@ import qlearn as ql
 from qlearn.distributed.trainer import ApexTrainer
 cache, steps, actors, lr, gamma, eps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), float(sys.argv[6])
 if cache:
-    ql.enable_compile_cache(cache)
+    from qlearn.backend import enable_compile_cache
+    enable_compile_cache(cache)
 t = time.perf_counter()
 trainer = ApexTrainer("CartPole-v1", steps=steps, chunk_steps=steps, actors=actors, learning_rate=lr, gamma=gamma,
                       actor_epsilon=eps, learning_starts=500)
@@ -55,7 +56,9 @@ print(json.dumps({"construct_s": built, "first_chunk_s": first, "total_s": time.
 
 def child(cache: str, steps: int, actors: int, lr: float, gamma: float, eps: float) -> dict:
     out = subprocess.run([sys.executable, "-c", CHILD, cache, str(steps), str(actors), str(lr), str(gamma), str(eps)],
-                         capture_output=True, text=True, check=True, env={**os.environ, "QLEARN_CACHE_DIR": ""})
+                         capture_output=True, text=True, env={**os.environ, "QLEARN_CACHE_DIR": ""})
+    if out.returncode != 0:
+        raise SystemExit(f"the child run failed:\n{out.stderr[-3000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

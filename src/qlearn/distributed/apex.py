@@ -23,9 +23,9 @@ copy of them:
 Compiling: the DQN agent of every program here is built inside it from DQN's run-time values
 (``DQNConfig.run_time``: ε, γ, the learning rate, τ; ``qlearn.train.deep_setup``), which are
 the program's inputs. So the N actors, whose ε differ, and a later run that changes only those
-values, compile the same programs, and with JAX's persistent compilation cache on in the driver
-(``qlearn.enable_compile_cache``; ``qlearn train`` turns it on) every process uses the driver's
-cache directory: what one process compiled, the others load.
+values, compile the same programs; with JAX's persistent compilation cache on in the driver
+(``qlearn.backend.enable_compile_cache``; ``qlearn train`` turns it on), every process uses the
+driver's cache directory, and what one process compiled the others load.
 """
 
 from __future__ import annotations
