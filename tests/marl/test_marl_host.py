@@ -99,3 +99,36 @@ def test_host_bad_envs():
     one = ql.make("gridworld")
     with pytest.raises(QLearnError, match="single-agent env"):
         ql.train(one, algo="vdn", steps=10)
+
+
+def test_host_loop_reuses_its_programs_across_run_time_values():
+    """A second PettingZoo run that changes only the run-time values (learning rate, γ, the ε
+    schedule) compiles nothing and gives the numbers of a run whose programs were compiled for
+    it alone (so it learns and acts with its own values, not the first run's)."""
+    import jax
+
+    from qlearn.train import marl_host
+
+    hp = dict(HP, exploration_final_eps=0.5)
+    other = dict(hp, learning_rate=1e-3, gamma=0.9, exploration_initial_eps=0.0, exploration_final_eps=0.0)
+
+    def train(kw):
+        return ql.train("pettingzoo:two-step", algo="qmix", steps=300, seeds=2, **kw)
+
+    saved = dict(marl_host._PROGRAMS)
+    marl_host._PROGRAMS.clear()
+    try:
+        alone = train(other)
+        marl_host._PROGRAMS.clear()
+        first = train(hp)
+        (programs,) = marl_host._PROGRAMS.values()
+        second = train(other)
+        assert len(marl_host._PROGRAMS) == 1
+        assert programs.act._cache_size() == 1 and programs.learn._cache_size() == 1
+    finally:
+        marl_host._PROGRAMS.clear()
+        marl_host._PROGRAMS.update(saved)
+    for a, b in zip(jax.tree.leaves(second.params), jax.tree.leaves(alone.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(second.episode_returns, alone.episode_returns)
+    assert not np.array_equal(second.episode_returns, first.episode_returns)

@@ -170,13 +170,22 @@ class MarlTrainer:
         self.wall_seconds = 0.0
         self.stopped = False
         init_keys, self.run_keys = derive_keys(self.seed, self.seeds)
+        # the run-time hyperparameters are inputs of the programs, one value per seed, so a run
+        # that changes only them compiles nothing (as the deep family: deep_setup)
+        self.values = {k: jnp.asarray(v) for k, v in run_time_values(self.config, self.seeds).items()}
+        config, total = self.config, self.total_steps
+
+        def build(values):
+            return learner_for(algo, with_values(config, values), self.problem, total)
+
         if getattr(self.env, "host", False):
             self.game = None
             self.problem = self.env.problem()
             self.learner = learner_for(algo, self.config, self.problem, self.total_steps)
             from qlearn.train.marl_host import MarlHostDriver
 
-            self.host = MarlHostDriver(self.learner, self.env, self.seeds, self.seed)
+            key = (program_key(algo, self.config), "host", self.problem, self.total_steps)
+            self.host = MarlHostDriver(self.learner, self.env, self.seeds, self.seed, build, self.values, key)
             self.carry = self.host.init(init_keys)
         else:
             self.host = None
@@ -190,14 +199,6 @@ class MarlTrainer:
             self.problem = Problem(self.jax_env.n_agents, self.jax_env.num_actions, self.jax_env.obs_dim,
                                    self.jax_env.state_dim)
             self.learner = learner_for(algo, self.config, self.problem, self.total_steps)
-            # the run-time hyperparameters are inputs of the program, one value per seed, so a
-            # run that changes only them compiles nothing (as the deep family: deep_setup)
-            self.values = {k: jnp.asarray(v) for k, v in run_time_values(self.config, self.seeds).items()}
-            config, problem, total = self.config, self.problem, self.total_steps
-
-            def build(values):
-                return learner_for(algo, with_values(config, values), problem, total)
-
             key = (program_key(algo, self.config), env_key, self.total_steps, options_key())
             self._init, self._run = cached(_PROGRAMS, key, lambda: make_jax_driver(self.learner, self.jax_env,
                                                                                    build=build))

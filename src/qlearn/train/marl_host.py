@@ -7,7 +7,11 @@ trains on that game's own PettingZoo export, the same task as the jitted driver'
 ``ParallelEnv`` object works too (copied per seed; one made by ``qlearn.make("pettingzoo:...")`` is
 rebuilt by its name). Every step, one jitted call acts for all seeds (each agent ε-greedy on its
 own Q), the envs step in Python, and one jitted call stores the transitions and trains (the
-same ``train_step`` as the jitted driver).
+same ``train_step`` as the jitted driver). Those calls are compiled once per process for
+what their code depends on (the algorithm and its options, the task's sizes, the run length:
+``_PROGRAMS``); the run-time hyperparameters (``MarlConfig.run_time``: learning rate, γ, the ε
+schedule) are their inputs, one per seed, so a second run that changes only those compiles
+nothing, as on the jitted driver.
 
 What the loop assumes and does:
 - every agent has the same ``Discrete`` action space; observations are flattened (a
@@ -42,7 +46,9 @@ from qlearn.agents.marl.learner import Batch, Problem
 from qlearn.errors import QLearnError
 from qlearn.io.checkpoint import unflatten_tree
 from qlearn.replay import uniform
+from qlearn.train.compile import cached
 
+_PROGRAMS: dict = {}  # program key -> HostPrograms
 
 def _space_size(space) -> int:
     from gymnasium import spaces
@@ -143,24 +149,43 @@ class HostCarry(NamedTuple):
     episode_length: np.ndarray
 
 
-class MarlHostDriver:
-    def __init__(self, learner, env: PettingZooEnv, seeds: int, seed: int):
-        from qlearn.train.marl_step import example_item, train_step
+class HostPrograms(NamedTuple):
+    init: Any  # (init keys, values) -> AgentCarry, per seed
+    act: Any  # (learner states, observations, keys, values, step) -> joint actions
+    learn: Any  # (AgentCarry, Batch, keys, values, step) -> (AgentCarry, metrics, trained)
 
+
+def host_programs(learner, build) -> HostPrograms:
+    """The host loop's jitted calls, over seeds; ``build(values)`` makes the learner inside them
+    from one seed's run-time hyperparameters (``learner``: the same learner with the run's own
+    values, for what does not depend on them: the sizes and the buffer)."""
+    from qlearn.train.marl_step import example_item, train_step
+
+    item = example_item(learner.problem)
+    capacity = learner.config.buffer_size
+    init = jax.jit(jax.vmap(lambda k, values: AgentCarry(build(values).init(k), uniform.init(item, capacity))))
+    act = jax.jit(jax.vmap(lambda ls, o, k, values, step: build(values).act(ls.params, o, k, step),
+                           in_axes=(0, 0, 0, 0, None)))
+
+    def store_and_train(agent: AgentCarry, item: Batch, key, values, step):
+        buffer = uniform.add(agent.buffer, jax.tree.map(lambda x: x[None], item))
+        ls, metrics, trained = train_step(build(values), agent.learner, buffer, key, step)
+        return AgentCarry(ls, buffer), metrics, trained
+
+    learn = jax.jit(jax.vmap(store_and_train, in_axes=(0, 0, 0, 0, None)))
+    return HostPrograms(init, act, learn)
+
+
+class MarlHostDriver:
+    """``build``, ``values`` and ``key``: the learner built from run-time values, those values
+    (one per seed) and the program cache's key (None: programs of this driver only)."""
+
+    def __init__(self, learner, env: PettingZooEnv, seeds: int, seed: int, build=None, values: dict | None = None,
+                 key: Any = None):
         self.learner, self.env, self.seeds, self.seed = learner, env, seeds, seed
         self.envs = [env.factory() for _ in range(seeds)]
-        c = learner.config
-        self._init = jax.jit(jax.vmap(lambda k: AgentCarry(learner.init(k),
-                                                           uniform.init(example_item(learner.problem), c.buffer_size))))
-        self._act = jax.jit(jax.vmap(lambda ls, o, k, step: learner.act(ls.params, o, k, step),
-                                     in_axes=(0, 0, 0, None)))
-
-        def store_and_train(agent: AgentCarry, item: Batch, key, step):
-            buffer = uniform.add(agent.buffer, jax.tree.map(lambda x: x[None], item))
-            ls, metrics, trained = train_step(learner, agent.learner, buffer, key, step)
-            return AgentCarry(ls, buffer), metrics, trained
-
-        self._learn = jax.jit(jax.vmap(store_and_train, in_axes=(0, 0, 0, None)))
+        self.values = {} if values is None else values
+        self.programs = cached(_PROGRAMS, key, lambda: host_programs(learner, build or (lambda values: learner)))
         self._episodes = 0
         self._logged: list[np.ndarray] = []  # per chunk: (length, seeds, n) joint actions sent
 
@@ -171,7 +196,7 @@ class MarlHostDriver:
         return o, self.env._state(self.envs[i], o)
 
     def init(self, init_keys) -> HostCarry:
-        agent = self._init(init_keys)
+        agent = self.programs.init(init_keys, self.values)
         obs, gs = zip(*(self._reset(i) for i in range(self.seeds)))
         z = np.zeros(self.seeds, np.float32)
         return HostCarry(agent, np.stack(obs), np.stack(gs), z, np.zeros(self.seeds, np.int64))
@@ -212,14 +237,15 @@ class MarlHostDriver:
         log = np.zeros((length, self.seeds, len(self.env.agents)), np.int32)
         for t in range(length):
             step = start_step + t
-            actions = np.asarray(self._act(agent.learner, jnp.asarray(obs), jnp.asarray(keys[:, t, 0]), step))
+            actions = np.asarray(self.programs.act(agent.learner, jnp.asarray(obs), jnp.asarray(keys[:, t, 0]),
+                                                   self.values, step))
             log[t] = actions
             reward, discount, next_obs, next_gs, dones, nobs, ngs = self._step_envs(actions, obs, gs, ret, n)
             out["done"][:, t], out["episode_return"][:, t], out["episode_length"][:, t] = dones, ret, n
             ret[dones], n[dones] = 0.0, 0
             item = Batch(jnp.asarray(obs), jnp.asarray(gs), jnp.asarray(actions), jnp.asarray(reward),
                          jnp.asarray(discount), jnp.asarray(next_obs), jnp.asarray(next_gs))
-            agent, metrics, trained = self._learn(agent, item, jnp.asarray(keys[:, t, 1]), step)
+            agent, metrics, trained = self.programs.learn(agent, item, jnp.asarray(keys[:, t, 1]), self.values, step)
             out["loss"][:, t], out["q_tot_mean"][:, t] = np.asarray(metrics["loss"]), np.asarray(metrics["q_tot_mean"])
             out["trained"][:, t] = np.asarray(trained)
             obs, gs = nobs, ngs
