@@ -164,6 +164,7 @@ class ActorWorker:
         self.venv = make_vector(self.handle, self.num_envs)
         obs, _ = self.venv.reset(seed=env_seed)
         self.obs = np.asarray(obs, self.spec.obs_dtype)
+
         def act(values, ls, s, o, k, t):
             agent = build(values)
             return agent.actor.act(agent.learner.actor_params(ls), s, o, k, t)
