@@ -8,14 +8,20 @@ run (env, algo and config are in its checkpoint.json): DQN with 3-step prioritiz
 Polyak targets on gymnax CartPole, PQN on chain-jax, and 2-seed 2-step DQN on Gymnasium's
 CartPole through the host loop, at the fast tests' XLA level 0. ``expected.npz`` holds the final
 params and episode returns of the same runs uninterrupted, and the Q-values of the DQN run saved
-with ``run.save``. Resuming must give exactly those numbers, and so must the same runs trained
+with ``run.save``. Resuming must give those numbers, and so must the same runs trained
 afresh by today's code: the actor/learner split changed no number.
 
-One exception, on purpose: since PQN's λ became a run-time value (an input of the compiled
-program, ``qlearn.train.deep_setup``), its Q(λ) targets mix with 1 − λ computed in float32
-instead of a constant folded in float64, which moves PQN's numbers in the last bits: for PQN the
-resumed and the fresh run must give the pre-split numbers to a relative 1e-6 (resuming today's
-checkpoints bit for bit is tested with the other checkpoint tests).
+The fixtures were written on one machine, and XLA's CPU code differs from one processor to
+another (vector widths, fused multiply-adds), so on another machine the same program's floats
+may differ in the last bits (seen: an AMD EPYC against the fixtures' machine, up to a relative
+6e-7): the params and Q-values are compared to a relative 1e-5 (``CROSS_MACHINE``), far below
+any change of a learning rule, and the episode returns exactly. Bit-for-bit resumption on one
+machine is tested by the other checkpoint tests.
+
+PQN's numbers also moved in the last bits on purpose: since its λ became a run-time value (an
+input of the compiled program, ``qlearn.train.deep_setup``), its Q(λ) targets mix with 1 − λ
+computed in float32 instead of a constant folded in float64 (measured: within a relative 1e-6
+of the pre-split numbers, inside the same tolerance).
 """
 
 from __future__ import annotations
@@ -44,10 +50,10 @@ def test_format_1_trainer_checkpoint_resumes_as_the_uninterrupted_run(name, expe
     shutil.copytree(FIXTURES / f"{name}_trainer", tmp_path / "ck")
     trainer = DeepTrainer.restore(tmp_path / "ck")
     assert trainer.chunk_index == 1
-    _check(trainer.train(), name, expected, rtol=1e-6 if name in MOVED else 0.0)
+    _check(trainer.train(), name, expected)
 
 
-MOVED = {"pqn_jax"}  # runs whose numbers moved in the last bits since (see the module docstring)
+CROSS_MACHINE = dict(rtol=1e-5, atol=1e-6)  # floats from another processor (the module docstring)
 
 
 def _fresh(name):
@@ -57,23 +63,23 @@ def _fresh(name):
     return trainer.train()
 
 
-def _check(run, name, expected, rtol=0.0):
+def _check(run, name, expected):
     leaves = jax.tree.leaves(run.params)
     assert len(leaves) == len([k for k in expected if k.startswith(f"{name}/params/")])
     for i, leaf in enumerate(leaves):
-        np.testing.assert_allclose(np.asarray(leaf), expected[f"{name}/params/{i}"], rtol=rtol, atol=0,
+        np.testing.assert_allclose(np.asarray(leaf), expected[f"{name}/params/{i}"], **CROSS_MACHINE,
                                    err_msg=f"{name} leaf {i}")
     np.testing.assert_array_equal(run.episode_returns, expected[f"{name}/returns"])
 
 
 @pytest.mark.parametrize("name", ["dqn_jax", "pqn_jax", "dqn_host"])
 def test_fresh_runs_equal_the_runs_before_the_split(name, expected):
-    _check(_fresh(name), name, expected, rtol=1e-6 if name in MOVED else 0.0)
+    _check(_fresh(name), name, expected)
 
 
 def test_format_1_saved_run_loads(expected):
     run = load_deep(FIXTURES / "dqn_run")
     obs = expected["dqn_run/obs"]
-    np.testing.assert_array_equal(run.q_values(obs), expected["dqn_run/q"])
+    np.testing.assert_allclose(run.q_values(obs), expected["dqn_run/q"], **CROSS_MACHINE)
     np.testing.assert_array_equal(run.predict(obs), expected["dqn_run/q"].argmax(-1))
     assert run.steps == 400 and run.algo == "dqn"
