@@ -26,11 +26,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from qlearn.agents.deep.common import config_dict
-from qlearn.backend import prepare_for_deep
+from qlearn.backend import prepare_for_deep, seed_devices
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.train.compile import COMPILER_OPTIONS, jit, jit_once
-from qlearn.train.deep_driver import cached_jax_driver, derive_keys, make_jax_driver
+from qlearn.train.deep_driver import PendingInit, cached_jax_driver, derive_keys, make_jax_driver
 from qlearn.train.deep_eval import evaluate_deep, make_greedy_evaluator
 from qlearn.train.deep_run import DEEP_FORMAT, DeepRun, run_from_checkpoint
 from qlearn.train.deep_setup import (
@@ -40,6 +40,10 @@ from qlearn.train.host import HostDriver
 from qlearn.train.stats import padded_episodes, unpadded_episodes
 
 DEFAULT_CHUNK_STEPS = 10_000
+# A cold start (neither of the run's jitted programs compiled yet, one device) compiles the init
+# program on a worker thread while the first chunk's program is traced and lowered
+# (``DeepTrainer.run_chunk``); False: the init program compiles and runs in the constructor.
+COMPILE_AHEAD = True
 
 
 def _float(x: Any) -> float | None:
@@ -100,6 +104,7 @@ class DeepTrainer:
         self._lengths: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
         self.wall_seconds = 0.0
         self.stopped = False
+        self._pending_init: PendingInit | None = None  # a cold start's init program while it compiles
         init_keys, self.run_keys = derive_keys(self.seed, self.seeds)
         # the run-time hyperparameters (learning rate, γ, ε...) are inputs of the programs, one
         # value per seed (deep_setup): a run that changes only them compiles nothing
@@ -110,8 +115,14 @@ class DeepTrainer:
             self._init, self._run = cached_jax_driver(
                 algo, self.config, self.env, self.total_vec_steps * self.num_envs, self.seeds == 1, self.seeds
             )
-            self.carry = self._init(init_keys)
             self.host = None
+            if COMPILE_AHEAD and self._init._cache_size() == 0 and self._run._cache_size() == 0 \
+                    and (self.seeds == 1 or len(seed_devices(self.seeds)) == 1):
+                # a cold start: the init program compiles on a worker thread while the first
+                # run_chunk traces and lowers the chunk program (see run_chunk)
+                self._pending_init = PendingInit(self._init, init_keys)
+            else:
+                self.carry = self._init(init_keys)
         else:
             total = self.total_vec_steps * self.num_envs
             key = (program_key(algo, self.config), self.env.spec, total)
@@ -147,10 +158,34 @@ class DeepTrainer:
                self.vec_step, self.chunk_index)
         return key if self.host is None else ("host", self.num_envs) + key
 
+    # -- the carry: on a cold start, the init program's result once it has compiled and run -----
+    @property
+    def carry(self) -> Any:
+        if self._pending_init is not None:
+            pending, self._pending_init = self._pending_init, None
+            self._carry = pending.result()
+        return self._carry
+
+    @carry.setter
+    def carry(self, value: Any) -> None:
+        self._pending_init = None
+        self._carry = value
+
+    def _compile_first_chunk(self, length: int) -> None:
+        """The chunk program, traced and lowered here while the init program compiles on its worker
+        thread, then compiled: XLA's compile of the one overlaps Python's tracing of the other
+        (a cold start's first chunk ≈ 1 s sooner on two cores; the same programs, the same
+        numbers). Only single-device programs: their arguments' placement is the default one."""
+        traced = self._run.trace(self._pending_init.out_info, self.run_keys, self.values, self.chunk_index,
+                                 self.vec_step, length)
+        traced.lower().compile()  # now in self._run's cache: the call in run_chunk compiles nothing
+
     def run_chunk(self) -> dict:
         length = self.next_chunk_length()
         start = time.perf_counter()
         if self.host is None:
+            if self._pending_init is not None:
+                self._compile_first_chunk(length)
             carry, summary = self._run(self.carry, self.run_keys, self.values, self.chunk_index, self.vec_step, length)
             summary = jax.device_get(summary)
         else:

@@ -17,6 +17,7 @@ checkpoint continues bit for bit and different seeds are different runs.
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, NamedTuple
 
 import jax
@@ -142,6 +143,39 @@ def _derive_keys_impl(seed, seeds: int):
 
 
 derive_keys = jit_once(_derive_keys_impl, static_argnums=1)
+
+
+_COMPILER: ThreadPoolExecutor | None = None
+
+
+def compile_in_background(lowered: Any) -> Future:
+    """``lowered.compile()`` on a worker thread; the future's result is the ``Compiled``. XLA
+    releases the GIL while it compiles, so Python (tracing and lowering the next program) goes on
+    beside it, on another core. The jitted function the program was lowered from finds the
+    compiled executable in its own cache afterwards: calling it with arguments of the lowered
+    shapes, dtypes and (single-device) placement compiles nothing."""
+    global _COMPILER
+    if _COMPILER is None:
+        _COMPILER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="qlearn-compile")
+    return _COMPILER.submit(lowered.compile)
+
+
+class PendingInit:
+    """A driver's init program for ``keys``, traced and lowered now and compiling on a worker
+    thread (:func:`compile_in_background`); :meth:`result` waits for it and runs it (same program,
+    same numbers as ``init(keys)``). ``out_info`` is the carry's structure (shapes and dtypes),
+    known before the program runs: the trainer traces and lowers its chunk program against it
+    while this one compiles (``DeepTrainer.run_chunk``)."""
+
+    def __init__(self, init: Any, keys: jax.Array) -> None:
+        traced = init.trace(keys)
+        self.out_info = traced.out_info
+        self._init, self._keys = init, keys
+        self._future = compile_in_background(traced.lower())
+
+    def result(self) -> Any:
+        self._future.result()  # the executable is now in init's cache: the call below compiles nothing
+        return self._init(self._keys)
 
 
 _PROGRAMS: dict = {}

@@ -62,7 +62,10 @@ def training_round(agent: DeepAgent, learner_state: Any, buffer: Any, key: jax.A
 
 
 def metric_shapes(agent: DeepAgent) -> dict:
-    """The learner's metrics (names, shapes and dtypes), traced abstractly: nothing runs."""
+    """The learner's metrics (names, shapes and dtypes): as the learner declares them, else traced
+    abstractly (a training round, with nothing run)."""
+    if agent.learner.metrics is not None:
+        return agent.learner.metrics
 
     def round_metrics(key):
         state = init_state(agent, key)
@@ -98,7 +101,15 @@ def observe(agent: DeepAgent, state: AgentState, tr: Transition, key: jax.Array,
 
 
 def all_finite(tree: Any) -> jax.Array:
-    return jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)]))
+    """Whether every number in ``tree`` is finite: one reduction per floating dtype over its leaves
+    raveled and joined (one kernel rather than one per leaf; integers and booleans always are)."""
+    groups: dict = {}
+    for x in jax.tree.leaves(tree):
+        x = jnp.asarray(x)
+        if jnp.issubdtype(x.dtype, jnp.inexact):
+            groups.setdefault(x.dtype, []).append(jnp.ravel(x))
+    checks = [jnp.all(jnp.isfinite(jnp.concatenate(xs))) for xs in groups.values()]
+    return jnp.all(jnp.array(checks)) if checks else jnp.array(True)
 
 
 def chunk_means(metrics: dict, trained: jax.Array) -> dict:

@@ -16,7 +16,9 @@ the registry's ``learner``). All its functions are pure, jittable and unbatched 
   (learner_state, td_errors, metrics)``: a batch and its importance weights in — one minibatch
   (B, ...) or a stack of G minibatches (G, B, ...) that it trains on in turn —, the new state,
   one TD error per item (the new priorities) and a dict of scalar metrics out;
-  ``actor_params(learner_state)``: what the actors act with (the online params).
+  ``actor_params(learner_state)``: what the actors act with (the online params); ``metrics``,
+  optionally: the names, shapes and dtypes of the metrics ``update`` returns (DQN declares them;
+  without them the drivers trace a training round abstractly to find them).
 - ``replay``: the buffer it learns from (:class:`qlearn.replay.Replay`), held by the driver, not
   by the actor or the learner; ``train_now(step)``: whether a training round follows this
   vector step;
@@ -78,6 +80,9 @@ class Learner(NamedTuple):
     update: Callable[[Any, Any, jax.Array, jax.Array, jax.Array], tuple[Any, Any, dict]]
     # (learner_state, batch, weights, key, step) -> (learner_state, td_errors, metrics)
     actor_params: Callable[[Any], Any]  # learner state -> the params actors and greedy_action use
+    # the metrics ``update`` returns, {name: jax.ShapeDtypeStruct}, where the learner declares them;
+    # None: the drivers trace a training round abstractly to find them (``deep_step.metric_shapes``)
+    metrics: dict | None = None
 
 
 class DeepAgent(NamedTuple):
