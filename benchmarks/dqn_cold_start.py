@@ -51,7 +51,7 @@ EVENTS = {
 PROGRAMS = {"_derive_keys_impl": "derive_keys", "init": "init", "run": "run"}
 
 
-def child(steps: int, eval_every: int, ahead: bool) -> dict:
+def child(steps: int, eval_every: int, ahead: bool, first_only: bool = False) -> dict:
     from qlearn.backend import prepare_for_deep
 
     prepare_for_deep()
@@ -86,6 +86,8 @@ def child(steps: int, eval_every: int, ahead: bool) -> dict:
         chunk_seconds.append(time.perf_counter() - c0)
         if first_chunk is None:
             first_chunk, cpu_first = time.perf_counter() - t0, time.process_time() - cpu0
+            if first_only:
+                break
         now = time.perf_counter() - t0 - paused
         e0 = time.perf_counter()
         mean = float(evaluate_deep(trainer.result(), 20).mean())
@@ -104,6 +106,8 @@ def child(steps: int, eval_every: int, ahead: bool) -> dict:
             programs.setdefault(prog, {}).setdefault(kind, 0.0)
             programs[prog][kind] += end - start
     steady = chunk_seconds[1:]
+    if first_only:
+        evals = []
     return {
         "construct_seconds": construct, "first_chunk_end_seconds": first_chunk, "cpu_to_first_chunk_end": cpu_first,
         "programs": programs,
@@ -118,6 +122,8 @@ def _run_child(src: Path, args, ahead: bool) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("QLEARN_CACHE_DIR", "JAX_COMPILATION_CACHE_DIR")}
     env["PYTHONPATH"] = str(src)
     cmd = [sys.executable, __file__, "--child", "--steps", str(args.steps), "--eval-every", str(args.eval_every)]
+    if args.first_chunk_only:
+        cmd.append("--first-chunk-only")
     if not ahead:
         cmd.append("--no-ahead")
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=str(HERE))
@@ -151,11 +157,15 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=50_000)
     ap.add_argument("--eval-every", type=int, default=5000)
     ap.add_argument("--no-ahead-variant", action="store_true", help="skip the 'current, ahead off' variant")
+    ap.add_argument("--first-chunk-only", action="store_true",
+                    help="stop every run after its first chunk (no evaluations, no time to solve): a quicker A/B")
+    ap.add_argument("--json", default="dqn_cold_start.json", help="file name under benchmarks/results/")
+    ap.add_argument("--no-markdown", action="store_true", help="do not rewrite the RESULTS_dqn.md section")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--no-ahead", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(child(args.steps, args.eval_every, not args.no_ahead)))
+        print(json.dumps(child(args.steps, args.eval_every, not args.no_ahead, args.first_chunk_only)))
         return
     with tempfile.TemporaryDirectory(prefix="qlearn-cold-") as tmp:
         variants = {}
@@ -185,8 +195,9 @@ def main() -> None:
         "runs": runs,
     }
     (HERE / "results").mkdir(exist_ok=True)
-    (HERE / "results" / "dqn_cold_start.json").write_text(json.dumps(out, indent=1))
-    write_markdown(out)
+    (HERE / "results" / args.json).write_text(json.dumps(out, indent=1))
+    if not args.no_markdown:
+        write_markdown(out)
     print(json.dumps(out["median"], indent=1))
 
 

@@ -174,8 +174,9 @@ class DeepTrainer:
     def _compile_first_chunk(self, length: int) -> None:
         """The chunk program, traced and lowered here while the init program compiles on its worker
         thread, then compiled: XLA's compile of the one overlaps Python's tracing of the other
-        (a cold start's first chunk ≈ 1 s sooner on two cores; the same programs, the same
-        numbers). Only single-device programs: their arguments' placement is the default one."""
+        where a core is idle (on a saturated machine the two only share the CPU: no gain, no
+        loss, ``benchmarks/dqn_cold_start.py``); the same programs, the same numbers. Only
+        single-device programs: their arguments' placement is the default one."""
         traced = self._run.trace(self._pending_init.out_info, self.run_keys, self.values, self.chunk_index,
                                  self.vec_step, length)
         traced.lower().compile()  # now in self._run's cache: the call in run_chunk compiles nothing
