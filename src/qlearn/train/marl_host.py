@@ -299,7 +299,9 @@ def evaluate_host(run, env, episodes: int, seed: int | None = None) -> np.ndarra
     from qlearn.errors import check_range
 
     episodes = check_range("episodes", episodes, 1, integer=True)
-    greedy = jax.jit(run.learner.greedy)
+    greedy = run._cache.get("greedy_jit")
+    if greedy is None:  # compiled once per run, not once per call
+        greedy = run._cache["greedy_jit"] = jax.jit(run.learner.greedy)
     out = np.zeros((run.seeds, episodes))
     base = 10_000 if seed is None else int(seed)
     for s in range(run.seeds):
