@@ -1,11 +1,14 @@
 """Independent DQN (idqn), VDN and QMIX on JaxMARL's MPE simple spread (3 agents, 3 landmarks), in the jitted driver.
 
-    python benchmarks/jaxmarl_spread.py [--steps 300000] [--seeds 2] [--algos idqn,vdn,qmix]
+    python benchmarks/jaxmarl_spread.py [--steps 300000] [--seeds 2] [--algos idqn,vdn,qmix,qmix_mpe]
         [--episodes 100] [--out benchmarks/results/jaxmarl_spread.json]
 
-Needs the ``jaxmarl`` extra. Every learner runs with the library's defaults (``MarlConfig``:
-lr 5e-4, batch 32, a 5,000-transition buffer, target copy every 200 steps, one hidden layer of
-64 shared across agents, ε from 1 to 0.05 over half the run), all seeds in one program. The
+Needs the ``jaxmarl`` extra. ``idqn``, ``vdn`` and ``qmix`` run with the library's defaults
+(``MarlConfig``: lr 5e-4, batch 32, a 5,000-transition buffer, target copy every 200 steps, one
+hidden layer of 64 shared across agents, ε from 1 to 0.05 over half the run, γ 0.99), all seeds
+in one program; ``qmix_mpe`` is QMIX with the settings that make it learn here (``QMIX_MPE``:
+softmax-normalised mixing weights, γ 0.9, Double Q, ε decayed over the first 10% of the run;
+docs/algorithms/qmix.md says why). The
 score is the team return (the mean of the agents' rewards, summed over the 26-step episode) of
 each seed's greedy policy over ``--episodes`` episodes, against a uniformly random policy
 measured the same way (ε = 1 throughout, the returns of its training episodes). JaxMARL's own
@@ -28,6 +31,9 @@ from pathlib import Path
 import numpy as np
 
 ENV = "jaxmarl:MPE_simple_spread_v3"
+# QMIX's settings for MPE spread (docs/algorithms/qmix.md): the defaults diverge (Q_tot ~ 1e12)
+QMIX_MPE = dict(mixer_weights="softmax", gamma=0.9, double_q=True, exploration_fraction=0.1)
+VARIANTS = {"qmix_mpe": ("qmix", QMIX_MPE)}
 
 
 def window_means(returns: np.ndarray, width: int) -> np.ndarray:
@@ -45,7 +51,7 @@ def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=300_000)
     p.add_argument("--seeds", type=int, default=2)
-    p.add_argument("--algos", default="idqn,vdn,qmix")
+    p.add_argument("--algos", default="idqn,vdn,qmix,qmix_mpe")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--out", default="benchmarks/results/jaxmarl_spread.json")
     args = p.parse_args(argv)
@@ -67,11 +73,14 @@ def main(argv=None) -> dict:
     curves = {}
     for algo in args.algos.split(","):
         t = time.perf_counter()
-        run = ql.train(ENV, algo=algo, steps=args.steps, seeds=args.seeds, seed=0)
+        base, overrides = VARIANTS.get(algo, (algo, {}))
+        run = ql.train(ENV, algo=base, steps=args.steps, seeds=args.seeds, seed=0, **overrides)
         seconds = time.perf_counter() - t
         greedy = np.asarray(run.evaluate(episodes=args.episodes, seed=1234))  # (seeds, episodes)
         curves[algo] = window_means(np.asarray(run.episode_returns), 1000)
         result["learners"][algo] = {
+            "algo": base, "hyperparameters": overrides or "defaults",
+            "q_tot_mean_last_chunk": float(run.metrics[-1]["q_tot_mean"]),
             "train_seconds": round(seconds, 1), "env_steps_per_second_per_seed": round(args.steps / seconds, 1),
             "greedy_mean_per_seed": [round(float(x), 3) for x in greedy.mean(axis=1)],
             "greedy_std_per_seed": [round(float(x), 3) for x in greedy.std(axis=1)],
@@ -90,7 +99,8 @@ def main(argv=None) -> dict:
     fig, ax = plt.subplots(figsize=(7, 4))
     for algo, c in curves.items():
         for k, row in enumerate(c):
-            ax.plot(np.arange(1, len(row) + 1) * 1000, row, color={"idqn": "C0", "vdn": "C1", "qmix": "C2"}.get(algo),
+            color = {"idqn": "C0", "vdn": "C1", "qmix": "C2", "qmix_mpe": "C3"}.get(algo)
+            ax.plot(np.arange(1, len(row) + 1) * 1000, row, color=color,
                     alpha=0.9 if k == 0 else 0.5, label=algo if k == 0 else None)
     ax.axhline(result["random_policy"]["mean"], color="grey", ls="--", label="uniform random")
     ax.set_xlabel("training episodes (26 steps each)")

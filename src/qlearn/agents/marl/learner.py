@@ -110,6 +110,9 @@ class QMIXConfig(MarlConfig):
     hypernet_layers: int = field(default=1, metadata=help_text(
         "1: linear hypernetworks (the paper's); 2: a ReLU hidden layer of hypernet_embed units."))
     hypernet_embed: int = field(default=64, metadata=help_text("Hidden width of two-layer hypernetworks."))
+    mixer_weights: str = field(default="abs", metadata=help_text(
+        "abs: W1, w2 the absolute values of the hypernetworks (the paper's); softmax: normalised, "
+        "each hidden unit a softmax-weighted sum of the agents' values (times n), the output a softmax-weighted mean."))
 
     mixer: ClassVar[str] = "qmix"
 
@@ -118,6 +121,7 @@ class QMIXConfig(MarlConfig):
         check_range("mixing_embed_dim", self.mixing_embed_dim, 1, integer=True)
         check_range("hypernet_layers", self.hypernet_layers, 1, 2, integer=True)
         check_range("hypernet_embed", self.hypernet_embed, 1, integer=True)
+        check_choice("mixer_weights", self.mixer_weights, ("abs", "softmax"))
 
 
 class Problem(NamedTuple):
@@ -165,7 +169,8 @@ class MarlLearner:
         agent = AgentQ(p.num_actions, c.net_arch)
         mixer = None
         if self.mixer == "qmix":
-            mixer = QMixer(p.n_agents, c.mixing_embed_dim, c.hypernet_layers, c.hypernet_embed)
+            mixer = QMixer(p.n_agents, c.mixing_embed_dim, c.hypernet_layers, c.hypernet_embed,
+                           c.mixer_weights)
         return agent, mixer
 
     def optimizer(self):

@@ -9,7 +9,10 @@
   state ``s`` (so ∂Q_tot/∂Q_a ≥ 0: the greedy joint action is every agent's own greedy action),
   ``b1`` a linear map of ``s`` and ``V(s)`` a two-layer MLP (the paper's §4 and Fig. 2).
   ``hypernet_layers = 1`` is the paper's linear hypernetworks, 2 a ReLU hidden layer of
-  ``hypernet_embed`` units (PyMARL's option).
+  ``hypernet_embed`` units (PyMARL's option). ``weights = "softmax"`` (ours, not the paper's)
+  normalises the hypernetworks' outputs instead of taking their absolute values: ``W1[:, e]`` is
+  ``n`` times a softmax over the agents and ``w2`` a softmax over the hidden units, so the mixer
+  stays monotonic but its gain is bounded, ``Σ_a ∂Q_tot/∂Q_a ≤ n`` (VDN's sum has exactly ``n``).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ class QMixer(nn.Module):
     embed_dim: int = 8
     hypernet_layers: int = 1
     hypernet_embed: int = 64
+    weights: str = "abs"  # "abs": the paper's |hypernet|; "softmax": normalised, Σ_a ∂Q_tot/∂Q_a ≤ n
     monotonic: bool = True  # False only for the tests' broken mixer (no abs on the weights)
 
     def _hyper(self, s, out: int, name: str):
@@ -51,11 +55,15 @@ class QMixer(nn.Module):
         """``agent_qs`` (..., n) and ``state`` (..., state_dim) -> ``Q_tot`` (...)."""
         s = state.astype(jnp.float32)
         positive = jnp.abs if self.monotonic else (lambda w: w)
-        w1 = positive(self._hyper(s, self.n_agents * self.embed_dim, "hyper_w1"))
+        softmax = self.weights == "softmax"
+        w1 = self._hyper(s, self.n_agents * self.embed_dim, "hyper_w1")
         w1 = w1.reshape(s.shape[:-1] + (self.n_agents, self.embed_dim))
+        # softmax: each hidden unit a weighted sum of the n agents' values, its weights summing to n
+        w1 = self.n_agents * jax.nn.softmax(w1, axis=-2) if softmax else positive(w1)
         b1 = nn.Dense(self.embed_dim, name="hyper_b1")(s)
         hidden = nn.elu(jnp.einsum("...n,...ne->...e", agent_qs, w1) + b1)
-        w2 = positive(self._hyper(s, self.embed_dim, "hyper_w2"))
+        w2 = self._hyper(s, self.embed_dim, "hyper_w2")
+        w2 = jax.nn.softmax(w2, axis=-1) if softmax else positive(w2)  # softmax: a weighted mean of the units
         v = nn.Dense(1, name="v_out")(nn.relu(nn.Dense(self.embed_dim, name="v_hidden")(s)))[..., 0]
         return jnp.sum(hidden * w2, -1) + v
 
