@@ -31,7 +31,8 @@ from pathlib import Path
 import numpy as np
 
 ENV = "jaxmarl:MPE_simple_spread_v3"
-# QMIX's settings for MPE spread (docs/algorithms/qmix.md): the defaults diverge (Q_tot ~ 1e12)
+# QMIX's settings for MPE spread (docs/algorithms/qmix.md): the defaults diverge (Q_tot ~ 1e12); of
+# these, softmax and gamma 0.9 are the two needed (softmax + gamma 0.9 alone: -18.6, -18.8 at 300k)
 QMIX_MPE = dict(mixer_weights="softmax", gamma=0.9, double_q=True, exploration_fraction=0.1)
 VARIANTS = {"qmix_mpe": ("qmix", QMIX_MPE)}
 
