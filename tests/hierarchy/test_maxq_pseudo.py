@@ -147,7 +147,8 @@ def test_checkpoint_written_before_pseudo_rewards_loads_and_training_is_unchange
     again = ql.train("taxi", "maxq-q", steps=3000, seeds=2, seed=5, alpha=0.5, epsilon=0.1, gamma=0.95)
     with np.load(FIXTURES / "maxq_taxi_v1_expected.npz") as expected:
         np.testing.assert_array_equal(back.q, expected["q"])
-        np.testing.assert_array_equal(back.evaluate(exact=True), expected["exact"])
+        # the exact values are float64 linear solves: the last bits depend on the machine's BLAS
+        np.testing.assert_allclose(back.evaluate(exact=True), expected["exact"], rtol=1e-12)
         np.testing.assert_array_equal(again.q, expected["q"])
 
 

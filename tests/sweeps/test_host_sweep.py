@@ -25,9 +25,9 @@ def _params(run):
     return [np.asarray(x) for x in jax.tree.leaves(run.params)]
 
 
-def _same(a, b):
+def _same(a, b, rtol=0.0):
     for x, y in zip(_params(a), _params(b)):
-        np.testing.assert_array_equal(x, y)
+        np.testing.assert_allclose(x, y, rtol=rtol, atol=0)
     np.testing.assert_array_equal(a.num_episodes, b.num_episodes)
     np.testing.assert_array_equal(a.episode_returns, b.episode_returns)
 
@@ -36,8 +36,11 @@ def _same(a, b):
 def test_host_configs_step_together_and_each_is_exactly_its_own_run(seeds):
     sw = ql.sweep(ENV, "dqn", steps=300, seeds=seeds, seed=5, grid=GRID, **SMALL)
     assert sw.programs == 1 and len(sw.runs) == 4
+    # one seed per config: the group's program (a batch of 4) against a lone run's (a batch of 1);
+    # bit for bit on some processors, in the last bits on others (an AMD EPYC: 3e-7 relative)
     for config, run in zip(sw.configs, sw.runs):
-        _same(run, ql.train(ENV, "dqn", steps=300, seeds=seeds, seed=5, **SMALL, **config))
+        _same(run, ql.train(ENV, "dqn", steps=300, seeds=seeds, seed=5, **SMALL, **config),
+              rtol=1e-5 if seeds == 1 else 0.0)
         assert run.metrics[-1]["epsilon"] == pytest.approx(config["exploration_final_eps"])
     assert not np.array_equal(_params(sw.runs[0])[0], _params(sw.runs[3])[0])  # they did train differently
 
