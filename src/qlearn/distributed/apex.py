@@ -103,10 +103,9 @@ class ActorWorker:
         self.learner_config = dqn_config(apex)
         self.rollout_length, self.num_envs = apex.rollout_length, self.config.num_envs
         self.spec = EnvSpec.from_json(spec)
-        self.agent = make_dqn(self.config, self.spec, total_steps)
-        # the learner's own functions (one env stream), for the priorities
-        self.learner_agent = make_dqn(self.learner_config, self.spec, total_steps)
-        # ... and both as built inside the programs, from the run-time values (the ε among them)
+        self.agent = make_dqn(self.config, self.spec, total_steps)  # for what needs no values: actor.init
+        # the actor's agent and the learner's own (one env stream, for the priorities), as built
+        # inside the programs from the run-time values (the ε among them)
         self._build = agent_builder("dqn", self.config, self.spec, total_steps)
         self._build_learner = agent_builder("dqn", self.learner_config, self.spec, total_steps)
         self.values, self.learner_values = values_of(self.config), values_of(self.learner_config)
