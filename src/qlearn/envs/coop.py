@@ -20,6 +20,16 @@ Built in:
   Q_tot represents Q* exactly; an independent learner trained on exploratory data prices the
   corridor with its partner's exploration penalties and takes the safe exit (``iql_fixed_point``
   gives its exact value).
+- ``cue-memory``: a memory task (ours; see docs/algorithms/qmix.md). A cue ``c`` ∈ {0, 1} is
+  drawn at random; at the first step both agents see it (and the step count), afterwards only
+  the step count. After ``delay`` more steps both act on it: the team gets 1 if both play ``c``,
+  else 0, and the episode ends (earlier actions do nothing). The optimum is 1; a memoryless
+  policy (a function of the current observation, even a stochastic one) sees no cue at the last
+  step, so it matches a uniform cue with probability ½ at best: 0.5. Recurrent agents can get 1.
+  The mixer's global state is the state one-hot (it sees the cue).
+
+A game may carry per-agent observations: an ``observations`` attribute of shape
+``(S, n, obs_dim)`` (``cue-memory`` has one) replaces the state one-hot as what each agent sees.
 """
 
 from __future__ import annotations
@@ -74,6 +84,62 @@ def coop_corridor(length: int = 4, penalty: float = 2.0, safe: float = 8.0, goal
             terminates[c] = True
     names = ("fork",) + tuple(f"cell {c}" for c in range(1, S))
     return MarkovGame(P, np.stack([R, R]), terminal=terminates, name="coop-corridor", state_names=names)
+
+
+def cue_memory(delay: int = 2) -> MarkovGame:
+    """The memory task of the module docstring: state ``2 t + c`` is step ``t`` (0..delay) with
+    cue ``c``; two agents, actions 0 and 1. Observations: the step as a one-hot, then the cue as
+    a one-hot at step 0 only (zeros later)."""
+    delay = int(check_range("delay", delay, 1, 64, integer=True))
+    S = 2 * (delay + 1)
+    P = np.zeros((S, 2, 2, S))
+    R = np.zeros((S, 2, 2))
+    terminates = np.zeros(P.shape, bool)
+    obs = np.zeros((S, 2, delay + 3), np.float32)
+    for t in range(delay + 1):
+        for c in range(2):
+            s = 2 * t + c
+            obs[s, :, t] = 1.0
+            if t == 0:
+                obs[s, :, delay + 1 + c] = 1.0
+            if t < delay:
+                P[s, :, :, s + 2] = 1.0
+            else:
+                P[s, :, :, s] = 1.0
+                terminates[s] = True
+                R[s, c, c] = 1.0
+    names = tuple(f"t{t} cue {c}" for t in range(delay + 1) for c in range(2))
+    game = MarkovGame(P, np.stack([R, R]), terminal=terminates, initial=np.eye(S)[:2].mean(0), name="cue-memory",
+                      state_names=names)
+    object.__setattr__(game, "observations", obs)
+    return game
+
+
+def longest_episode(game: MarkovGame) -> int | None:
+    """The most steps an episode of ``game`` can last: its time limit, or the longest path of
+    non-ending transitions from a start state plus the ending step when they form no cycle
+    (every episode then ends by itself); None when neither bounds it."""
+    S = game.num_states
+    edges = (game.transitions > 0) & ~game.terminates
+    succ = edges.reshape(S, -1, S).any(1)  # (S, S) some joint action moves s -> s' without ending
+    depth = np.full(S, -1)  # the longest run of non-ending steps from s; -2 while on the stack
+    bound = None
+
+    def visit(s: int) -> int:
+        if depth[s] == -2:
+            raise RecursionError  # a cycle
+        if depth[s] < 0:
+            depth[s] = -2
+            depth[s] = max((1 + visit(int(t)) for t in np.flatnonzero(succ[s])), default=0)
+        return int(depth[s])
+
+    try:
+        bound = 1 + max(visit(int(s)) for s in np.flatnonzero(game.initial > 0))
+    except RecursionError:
+        pass
+    if game.time_limit is not None:
+        return game.time_limit if bound is None else min(bound, game.time_limit)
+    return bound
 
 
 def is_cooperative(game: MarkovGame) -> bool:
@@ -165,9 +231,11 @@ class CoopJaxEnv:
     ``step(key, env_state, actions (n,)) -> (env_state, obs, global_state, reward, terminated,
     truncated, next_obs, next_global_state)``: the episode restarts by itself after it ends;
     ``next_obs`` / ``next_global_state`` are those of the state reached (before the restart).
+    The agents observe the state one-hot, or the game's ``observations`` table where it has one.
+    ``time_limit`` cuts episodes after that many steps on a game without a limit of its own.
     """
 
-    def __init__(self, game: MarkovGame, algo: str = "this algorithm"):
+    def __init__(self, game: MarkovGame, algo: str = "this algorithm", time_limit: int | None = None):
         import jax.numpy as jnp
 
         self.game = check_cooperative(algo, game)
@@ -176,22 +244,29 @@ class CoopJaxEnv:
         self.n_agents = g.n_agents
         self.num_actions = g.num_actions[0]
         self.num_states = g.num_states
-        self.obs_dim = g.num_states
+        table = getattr(g, "observations", None)
+        self._obs = None if table is None else jnp.asarray(table, jnp.float32)
+        self.obs_dim = g.num_states if table is None else int(np.shape(table)[-1])
         self.state_dim = g.num_states
         S = g.num_states
         self._cum = jnp.asarray(np.cumsum(g.transitions.reshape(S, -1, S), -1), jnp.float32)
         self._reward = jnp.asarray(g.rewards[0].reshape(S, -1, S), jnp.float32)
         self._term = jnp.asarray(g.terminates.reshape(S, -1, S))
         self._init = jnp.asarray(np.cumsum(g.initial), jnp.float32)
-        self._limit = g.time_limit if g.time_limit is not None else 2**30
+        limit = g.time_limit if g.time_limit is not None else time_limit
+        self.max_steps = longest_episode(g) if limit is None else limit  # None: unbounded
+        self._limit = limit if limit is not None else 2**30
         self._strides = jnp.asarray(np.cumprod((1,) + g.num_actions[::-1])[:-1][::-1].copy(), jnp.int32)
 
     def observe(self, s):
-        """(obs (n, S), global state (S,)) of state index ``s``: the one-hot state for everyone."""
+        """(obs (n, obs_dim), global state (S,)) of state index ``s``: the one-hot state for
+        everyone, or the game's observations of ``s``."""
         import jax
         import jax.numpy as jnp
 
         one_hot = jax.nn.one_hot(s, self.num_states, dtype=jnp.float32)
+        if self._obs is not None:
+            return self._obs[s], one_hot
         return jnp.broadcast_to(one_hot, (self.n_agents, self.num_states)), one_hot
 
     def _start(self, key):
@@ -228,6 +303,13 @@ class CoopJaxEnv:
         new = CoopState(s_new, jnp.where(done, 0, t2).astype(jnp.int32))
         return new, obs, gs, reward, terminated, truncated, next_obs, next_gs
 
+    def start_at(self, s):
+        """(env_state, obs, global state) of an episode started in state ``s``."""
+        import jax.numpy as jnp
+
+        obs, gs = self.observe(s)
+        return CoopState(jnp.asarray(s, jnp.int32), jnp.zeros((), jnp.int32)), obs, gs
+
     def all_observations(self):
         """Every state's (obs (S, n, S), global state (S, S)), for the exact evaluation."""
         import jax
@@ -246,3 +328,6 @@ def register_coop() -> None:
     register("coop-corridor", _named("coop-corridor", coop_corridor),
              "A fork (safe exit 8) and a 4-cell corridor where each miskeyed agent costs 2 (goal 10): "
              "VDN/QMIX enter, IQL on exploratory data does not.", kind="game")
+    register("cue-memory", _named("cue-memory", cue_memory),
+             "Both agents see a random cue at the first step only and must both play it 2 steps later: "
+             "optimum 1, any memoryless policy 0.5 (train with agent='rnn').", kind="game")

@@ -54,15 +54,22 @@ class Carry(NamedTuple):
     episode_length: jax.Array
 
 
-def make_jax_driver(learner: MarlLearner, env: CoopJaxEnv, seed_axis: str = "vmap", build=None):
+def make_jax_driver(learner: MarlLearner, env: CoopJaxEnv, seed_axis: str = "vmap", build=None,
+                    episode_len: int | None = None):
     """``init(seed_keys) -> carry`` and ``run(carry, run_keys, values, chunk_index, start_step,
     length)`` over a leading seed axis: vmapped (the default), or with ``seed_axis="map"`` the
     seeds in turn (``lax.map``, as the deep driver does; benchmarks only). ``build(values)``
     makes the learner inside the program from one seed's run-time hyperparameters (``values``:
     learning rate, γ, the ε schedule; ``MarlConfig.run_time``), so that runs differing only in
-    them share the program; ``learner`` (the concrete one) initialises the carry."""
+    them share the program; ``learner`` (the concrete one) initialises the carry. Recurrent
+    agents replay episodes of ``episode_len`` steps (``marl_episodes``)."""
     problem, c = learner.problem, learner.config
     build = build or (lambda values: learner)
+    if learner.recurrent:
+        from qlearn.train.marl_episodes import make_episode_driver
+
+        init_one, scan_one = make_episode_driver(learner, env, episode_len, build)
+        return _vmapped(init_one, scan_one, seed_axis)
 
     def init_one(key):
         k_learner, k_env = jax.random.split(key)
@@ -71,7 +78,7 @@ def make_jax_driver(learner: MarlLearner, env: CoopJaxEnv, seed_axis: str = "vma
         z = jnp.zeros(())
         return Carry(learner.init(k_learner), buffer, env_state, obs, gs, z, jnp.zeros((), jnp.int32))
 
-    def chunk_one(carry: Carry, run_key, values, chunk_index, start_step, length):
+    def scan_one(carry: Carry, run_key, values, chunk_index, start_step, length):
         keys = jax.random.split(jax.random.fold_in(run_key, chunk_index), (length, 3))
         learner_ = build(values)
 
@@ -89,7 +96,17 @@ def make_jax_driver(learner: MarlLearner, env: CoopJaxEnv, seed_axis: str = "vma
             new = Carry(ls, buffer, env_state, obs, gs, jnp.where(done, 0.0, ret), jnp.where(done, 0, n))
             return new, out
 
-        carry, outs = jax.lax.scan(body, carry, (keys, start_step + jnp.arange(length)))
+        return jax.lax.scan(body, carry, (keys, start_step + jnp.arange(length)))
+
+    return _vmapped(init_one, scan_one, seed_axis)
+
+
+def _vmapped(init_one, scan_one, seed_axis: str):
+    """The jitted ``init`` and ``run`` over seeds of one seed's init and chunk scan (whose
+    per-step outputs become the chunk's summary)."""
+
+    def chunk_one(carry, run_key, values, chunk_index, start_step, length):
+        carry, outs = scan_one(carry, run_key, values, chunk_index, start_step, length)
         trained = outs.pop("trained")
         count = jnp.maximum(jnp.sum(trained), 1)
         summary = {
@@ -127,6 +144,8 @@ def game_digest(game) -> str:
     for a in (game.transitions, game.rewards, game.terminates, game.initial):
         h.update(np.ascontiguousarray(a).tobytes())
     h.update(str(game.time_limit).encode())
+    if getattr(game, "observations", None) is not None:
+        h.update(np.ascontiguousarray(game.observations).tobytes())
     return h.hexdigest()
 
 
@@ -178,6 +197,7 @@ class MarlTrainer:
         def build(values):
             return learner_for(algo, with_values(config, values), self.problem, total)
 
+        self.episode_len, self._greedy = None, None
         if getattr(self.env, "host", False):
             self.game = None
             self.problem = self.env.problem()
@@ -194,14 +214,19 @@ class MarlTrainer:
                 env_key = self.env.name
             else:
                 self.game = self.env.to_game()
-                self.jax_env = CoopJaxEnv(self.game, algo)
+                self.jax_env = CoopJaxEnv(self.game, algo, time_limit=self.config.episode_limit or None)
                 env_key = game_digest(self.game)
+            # recurrent agents replay whole episodes of episode_len steps (marl_episodes)
+            if self.config.agent == "rnn":
+                from qlearn.train.marl_episodes import episode_limit
+
+                self.episode_len = episode_limit(self.config, self.game if self.game is not None else self.env)
             self.problem = Problem(self.jax_env.n_agents, self.jax_env.num_actions, self.jax_env.obs_dim,
                                    self.jax_env.state_dim)
             self.learner = learner_for(algo, self.config, self.problem, self.total_steps)
             key = (program_key(algo, self.config), env_key, self.total_steps, options_key())
-            self._init, self._run = cached(_PROGRAMS, key, lambda: make_jax_driver(self.learner, self.jax_env,
-                                                                                   build=build))
+            self._init, self._run = cached(_PROGRAMS, key, lambda: make_jax_driver(
+                self.learner, self.jax_env, build=build, episode_len=self.episode_len))
             self.carry = self._init(init_keys)
 
     @property
@@ -244,8 +269,8 @@ class MarlTrainer:
             "loss_per_seed": [_float(x) for x in np.asarray(summary["loss"])],
             "wall_seconds": self.wall_seconds,
         }
-        if self.game is not None:  # the exact value of each seed's greedy joint policy now
-            values = self._greedy_returns(self._params(), 1.0)
+        if self.game is not None:  # the value of each seed's greedy joint policy now (exact for mlp)
+            values = self._greedy_returns(self._params())
             metrics["greedy_return"] = _float(values.mean())
             metrics["greedy_return_per_seed"] = [float(v) for v in values]
         self.metrics.append(metrics)
@@ -257,8 +282,16 @@ class MarlTrainer:
         learner_state = self.carry.learner if self.host is None else self.carry.agent.learner
         return jax.device_get(learner_state.params)
 
-    def _greedy_returns(self, params, gamma: float) -> np.ndarray:
-        return greedy_returns(self.learner, self.jax_env, self.game, params, gamma)
+    def _greedy_returns(self, params) -> np.ndarray:
+        """Undiscounted: by policy evaluation for mlp agents, by playing the greedy policy for
+        rnn agents (``marl_episodes.greedy_evaluator``, compiled once per trainer)."""
+        if self.episode_len is None:
+            return greedy_returns(self.learner, self.jax_env, self.game, params, 1.0)
+        if self._greedy is None:
+            from qlearn.train.marl_episodes import greedy_evaluator
+
+            self._greedy = greedy_evaluator(self.learner, self.jax_env, self.game, 1.0, self.episode_len)
+        return self._greedy(params)
 
     def train(self):
         while not self.done:

@@ -26,8 +26,11 @@ def config_dict(config: Any) -> dict:
 
 
 def game_arrays(game) -> dict:
-    return {"game/transitions": game.transitions, "game/rewards": game.rewards, "game/terminates": game.terminates,
-            "game/initial": game.initial}
+    arrays = {"game/transitions": game.transitions, "game/rewards": game.rewards,
+              "game/terminates": game.terminates, "game/initial": game.initial}
+    if getattr(game, "observations", None) is not None:  # a partially observed task (cue-memory)
+        arrays["game/observations"] = game.observations
+    return arrays
 
 
 def env_from_meta(meta: dict, arrays: dict) -> Any:
@@ -41,6 +44,8 @@ def env_from_meta(meta: dict, arrays: dict) -> Any:
                       initial=arrays["game/initial"], time_limit=meta.get("time_limit"), name=meta["env"])
     if meta.get("env_spec"):
         object.__setattr__(game, "spec", meta["env_spec"])
+    if "game/observations" in arrays:
+        object.__setattr__(game, "observations", np.asarray(arrays["game/observations"]))
     return game
 
 
@@ -63,10 +68,15 @@ class MarlRun(RunBase):
     ``params``: ``{"agent": ..., "mixer": ...}`` with a leading seed axis; ``episode_returns`` /
     ``episode_lengths`` (seeds, E) team returns, padded with NaN / -1; ``metrics`` one dict per
     chunk (loss, q_tot_mean, epsilon, return_mean, and on the built-in tasks greedy_return: the
-    exact team return of each seed's greedy joint policy at the end of that chunk).
+    team return of each seed's greedy joint policy at the end of that chunk).
     On a finite task (``game`` set): ``policy()`` (seeds, S, n) greedy actions,
     ``greedy_return(gamma=1)`` exact per seed, ``optimal_return(gamma=1)`` the joint optimum,
     ``q_tot(seed_index)`` Q_tot of every state and joint action, ``evaluate()`` = greedy_return.
+    Recurrent agents (``agent="rnn"``) act on their history, not the state: ``greedy_return``
+    plays their greedy policies out (``greedy_return_method`` says how: exactly from every start
+    state on the built-in tasks, whose transitions are deterministic), and the methods of a
+    policy of the state or of one observation (``policy``, ``q_tot``, ``q_values``, ``predict``)
+    raise a one-sentence error.
     """
 
     algo: str
@@ -97,10 +107,14 @@ class MarlRun(RunBase):
         return self._cache["learner"]
 
     @property
+    def recurrent(self) -> bool:
+        return self.config.get("agent", "mlp") == "rnn"
+
+    @property
     def jax_env(self) -> Any:
         if "env" not in self._cache:
             if self.game is not None:
-                self._cache["env"] = CoopJaxEnv(self.game, self.algo)
+                self._cache["env"] = CoopJaxEnv(self.game, self.algo, time_limit=self.config.get("episode_limit") or None)
             elif self.env.startswith("jaxmarl:"):
                 self._cache["env"] = resolve_marl_env(self.env)
             else:
@@ -111,6 +125,12 @@ class MarlRun(RunBase):
         if self.game is None:
             raise QLearnError(f"run on '{self.env}' has no finite task and no exact oracle; use "
                               "run.evaluate(episodes) for greedy returns.")
+
+    def _stationary(self, what: str) -> None:
+        if self.recurrent:
+            raise QLearnError(f"{what} needs agents that act on the current observation, and these are recurrent "
+                              "(agent='rnn': their actions depend on the action-observation history); use "
+                              "run.greedy_return() or run.evaluate() for the greedy joint policy's return.")
 
     def _seed(self, seed_index: int):
         seed_index = check_range("seed_index", seed_index, 0, self.seeds - 1, integer=True)
@@ -129,21 +149,25 @@ class MarlRun(RunBase):
 
     def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
         """Every agent's Q-values (..., n, A) for observations (..., n, obs_dim) or a state index."""
+        self._stationary("q_values")
         return np.asarray(self.learner.q_values(self._seed(seed_index), self._as_obs(obs)))
 
     def predict(self, obs: Any, seed_index: int = 0) -> np.ndarray:
         """Each agent's greedy action (..., n) (decentralised: each on its own Q_a)."""
+        self._stationary("predict")
         return np.asarray(self.learner.greedy(self._seed(seed_index), self._as_obs(obs)))
 
     def policy(self) -> np.ndarray:
         """(seeds, S, n): each seed's greedy action per agent in every state of the task."""
         self._finite()
+        self._stationary("policy()")
         return greedy_actions(self.learner, self.jax_env, self.params)
 
     def q_tot(self, seed_index: int = 0) -> np.ndarray:
         """Q_tot(s, u_1, ..., u_n) of every state and joint action (S, A, ..., A); for IQL the
         agents' values side by side, (S, A, ..., A, n)."""
         self._finite()
+        self._stationary("q_tot()")
         p, env = self.problem, self.jax_env
         params = self._seed(seed_index)
         obs, gs = env.all_observations()
@@ -154,12 +178,33 @@ class MarlRun(RunBase):
         return np.asarray(out).reshape((p.state_dim,) + (p.num_actions,) * p.n_agents + out.shape[2:])
 
     def greedy_return(self, gamma: float = 1.0) -> np.ndarray:
-        """The exact expected team return of each seed's greedy joint policy, (seeds,)."""
+        """The expected team return of each seed's greedy joint policy, (seeds,): exact by policy
+        evaluation for mlp agents; for rnn agents as ``greedy_return_method`` says."""
         self._finite()
-        return greedy_returns(self.learner, self.jax_env, self.game, self.params, gamma)
+        if not self.recurrent:
+            return greedy_returns(self.learner, self.jax_env, self.game, self.params, gamma)
+        key = ("greedy", float(gamma))
+        if key not in self._cache:
+            from qlearn.train.marl_episodes import episode_limit, greedy_evaluator
+
+            T = episode_limit(make_config(self.algo, self.config), self.game)
+            self._cache[key] = greedy_evaluator(self.learner, self.jax_env, self.game, gamma, T)
+        return self._cache[key](self.params)
+
+    @property
+    def greedy_return_method(self) -> str:
+        """How :meth:`greedy_return` is computed."""
+        self._finite()
+        if not self.recurrent:
+            return "exact: policy evaluation of the greedy joint policy of the state"
+        from qlearn.train.marl_episodes import greedy_return_method
+
+        return greedy_return_method(self.game)
 
     def optimal_return(self, gamma: float = 1.0) -> float:
-        """The joint optimum (value iteration on the joint-action MDP)."""
+        """The joint optimum (value iteration on the joint-action MDP): the best return of agents
+        that see the state, an upper bound for agents that see less (``cue-memory``'s 1 is
+        reached by recurrent agents)."""
         self._finite()
         return joint_optimum(self.jax_env.game, gamma)
 
@@ -183,7 +228,7 @@ class MarlRun(RunBase):
         hits = int(np.sum(np.abs(values - best) < 1e-6))
         return ({"greedy_return": values.tolist(), "greedy_return_mean": float(values.mean()),
                  "optimal_return": best, "seeds_optimal": hits},
-                [f"Exact team return of the greedy joint policy: mean {values.mean():.4f} over seeds "
+                [f"Team return of the greedy joint policy ({self.greedy_return_method}): mean {values.mean():.4f} over seeds "
                  f"(optimum {best:.4f}, value iteration on the joint MDP); optimal in {hits} of {self.seeds} seeds."])
 
     def save(self, directory) -> None:
@@ -223,13 +268,15 @@ def evaluate_jax(run: MarlRun, episodes: int, seed: int | None = None, max_steps
         state, obs, _ = env.reset(key)
 
         def body(c, k):
-            state, obs, total, live = c
-            state, obs, _, reward, term, trunc, _, _ = env.step(k, state, learner.greedy(params, obs))
+            state, obs, memory, total, live = c
+            memory, actions = learner.greedy_step(params, memory, obs)  # rnn: the GRUs' hidden states
+            state, obs, _, reward, term, trunc, _, _ = env.step(k, state, actions)
             total = total + jnp.where(live, reward, 0.0)
-            return (state, obs, total, live & ~(term | trunc)), None
+            return (state, obs, memory, total, live & ~(term | trunc)), None
 
         keys = jax.random.split(jax.random.fold_in(key, 1), horizon)
-        (_, _, total, _), _ = jax.lax.scan(body, (state, obs, jnp.zeros(()), jnp.ones((), bool)), keys)
+        init = (state, obs, learner.start_memory(), jnp.zeros(()), jnp.ones((), bool))
+        (_, _, _, total, _), _ = jax.lax.scan(body, init, keys)
         return total
 
     keys = jax.random.split(jax.random.PRNGKey(10_000 if seed is None else int(seed)), episodes)

@@ -10,6 +10,7 @@ from typing import Any
 
 from qlearn.agents.marl.learner import MarlLearner, Problem
 from qlearn.envs.coop import check_cooperative
+from qlearn.errors import QLearnError
 
 MARL_FORMAT = 1
 
@@ -45,11 +46,19 @@ def resolve_marl_env(env: Any) -> Any:
 
 
 def check_marl_env(algo: str, config: Any, env: Any) -> None:
-    """What the CLI checks before it writes a file: a cooperative multi-agent env."""
+    """What the CLI checks before it writes a file: a cooperative multi-agent env (and one the
+    jitted driver runs, for recurrent agents)."""
     if getattr(env, "host", False):
+        if getattr(config, "agent", "mlp") == "rnn":
+            raise QLearnError(f"agent='rnn' runs on the built-in cooperative tasks and JaxMARL envs only, not on "
+                              f"the PettingZoo host loop ('{env.name}'); use agent='mlp' there.")
         env.check(algo)
     elif not getattr(env, "jax_marl", False):  # a JaxMARL env checked itself when it was built
-        check_cooperative(algo, env)
+        env = check_cooperative(algo, env)
+    if getattr(config, "agent", "mlp") == "rnn" and not getattr(env, "host", False):
+        from qlearn.train.marl_episodes import episode_limit
+
+        episode_limit(config, env)  # one sentence where no episode length bounds the replay
 
 
 def learner_for(algo: str, config: Any, problem: Problem, total_steps: int) -> MarlLearner:

@@ -17,9 +17,16 @@ network's argmax (van Hasselt et al. 2016), as PyMARL's option; the papers use t
 Agents act ε-greedily on their own ``Q_a`` (decentralised execution); ε decays linearly from
 ``exploration_initial_eps`` to ``exploration_final_eps`` over ``exploration_fraction`` of the run.
 
-Departures from the papers (docs/algorithms/qmix.md): feed-forward agent networks (the papers'
-are GRUs over the action-observation history; the built-in tasks are fully observed), replay of
-single transitions rather than whole episodes, Adam rather than RMSprop.
+Agents: ``agent="mlp"`` (the default) is a feed-forward network of the current observation,
+trained on replayed single transitions (:class:`Batch`). ``agent="rnn"`` is the papers' and
+PyMARL's: a GRU over each agent's action-observation history (``networks.RecurrentAgentQ``; its
+inputs the observation, the agent's last action and, with sharing, its id), trained on whole
+replayed episodes (:class:`EpisodeBatch`): the online and target GRUs are unrolled over each
+episode from a zero hidden state, the mixer is applied at every step with that step's global
+state, and the TD loss is the mean over the episodes' valid steps (padding masked out).
+
+Departures from the papers (docs/algorithms/qmix.md): feed-forward agents unless
+``agent="rnn"``; Adam rather than RMSprop.
 """
 
 from __future__ import annotations
@@ -32,11 +39,14 @@ import jax.numpy as jnp
 import optax
 
 from qlearn.agents.deep.common import check_bool, check_choice, check_net_arch, help_text, linear_schedule
-from qlearn.agents.marl.networks import AgentQ, QMixer, agent_inputs, agent_q_values, vdn_mix
+from qlearn.agents.marl.networks import (
+    AgentQ, QMixer, RecurrentAgentQ, agent_inputs, agent_q_values, recurrent_q_step, vdn_mix,
+)
 from qlearn.core.losses import huber_loss, squared_loss
-from qlearn.errors import check_range
+from qlearn.errors import QLearnError, check_range
 
 MIXERS = ("none", "vdn", "qmix")
+AGENTS = ("mlp", "rnn")
 
 
 @dataclass(frozen=True)
@@ -49,8 +59,9 @@ class MarlConfig:
 
     learning_rate: float = field(default=5e-4, metadata=help_text("Adam step size."))
     gamma: float = field(default=0.99, metadata=help_text("Discount factor γ."))
-    buffer_size: int = field(default=5000, metadata=help_text("Replay capacity in transitions."))
-    batch_size: int = field(default=32, metadata=help_text("Transitions per gradient step."))
+    buffer_size: int = field(default=5000, metadata=help_text(
+        "Replay capacity in transitions (agent=rnn: in episodes)."))
+    batch_size: int = field(default=32, metadata=help_text("Transitions per gradient step (agent=rnn: episodes)."))
     learning_starts: int = field(default=100, metadata=help_text("Env steps before the first gradient step."))
     train_freq: int = field(default=1, metadata=help_text("Env steps between gradient steps."))
     target_update_interval: int = field(default=200, metadata=help_text(
@@ -66,6 +77,14 @@ class MarlConfig:
         "Next actions from the online agents' argmax (Double Q) instead of the targets' max."))
     loss: str = field(default="mse", metadata=help_text("TD loss: mse (the papers') or huber."))
     max_grad_norm: float = field(default=10.0, metadata=help_text("Clip gradients to this global norm (0: off)."))
+    agent: str = field(default="mlp", metadata=help_text(
+        "mlp: a feed-forward network of the current observation, replaying single transitions; rnn: "
+        "PyMARL's GRU over the action-observation history, replaying whole episodes."))
+    rnn_hidden_dim: int = field(default=64, metadata=help_text(
+        "agent=rnn: width of the agent's ReLU layer and GRU (PyMARL's 64)."))
+    episode_limit: int = field(default=0, metadata=help_text(
+        "agent=rnn on a game with no time limit and no bound of its own: cut its episodes after this "
+        "many steps (they bootstrap), the length of the replayed episodes; 0: the env's own bound."))
 
     mixer: ClassVar[str] = "none"
     default_env: ClassVar[str] = "two-step"
@@ -86,6 +105,12 @@ class MarlConfig:
         check_bool("double_q", self.double_q)
         check_choice("loss", self.loss, ("mse", "huber"))
         check_range("max_grad_norm", self.max_grad_norm, 0)
+        check_choice("agent", self.agent, AGENTS)
+        check_range("rnn_hidden_dim", self.rnn_hidden_dim, 1, integer=True)
+        check_range("episode_limit", self.episode_limit, 0, integer=True)
+        if self.agent == "mlp" and self.episode_limit:
+            raise QLearnError(f"episode_limit is read only with agent='rnn' (mlp agents replay single "
+                              f"transitions), got episode_limit={self.episode_limit} with agent='mlp'.")
 
 
 @dataclass(frozen=True)
@@ -152,6 +177,27 @@ class Batch(NamedTuple):
     next_state: jax.Array  # (B, state_dim)
 
 
+class EpisodeBatch(NamedTuple):
+    """Replayed episodes for ``agent="rnn"`` (leading batch axis; T the episode limit). Step t of
+    an episode acts on ``obs[t]``; ``obs[t + 1]`` is what it reached (``obs[T]`` is there so that
+    an episode of all T steps has its last next observation). Steps past the episode's end are
+    padding: zeros, ``mask`` 0."""
+
+    obs: jax.Array  # (B, T + 1, n, obs_dim)
+    state: jax.Array  # (B, T + 1, state_dim)
+    actions: jax.Array  # (B, T, n) int32
+    reward: jax.Array  # (B, T)
+    discount: jax.Array  # (B, T) γ·(1 − terminated)
+    mask: jax.Array  # (B, T) 1 on the episode's steps, 0 on padding
+
+
+class AgentMemory(NamedTuple):
+    """What recurrent agents carry between steps of an episode (zeros at its start)."""
+
+    hidden: jax.Array  # (n, rnn_hidden_dim)
+    last_action: jax.Array  # (n, A) one-hot of each agent's previous action (zeros at the first step)
+
+
 @dataclass(frozen=True)
 class MarlLearner:
     """The pure functions of one IQL / VDN / QMIX learner (unbatched over seeds)."""
@@ -164,9 +210,14 @@ class MarlLearner:
     def mixer(self) -> str:
         return self.config.mixer
 
+    @property
+    def recurrent(self) -> bool:
+        return self.config.agent == "rnn"
+
     def _nets(self):
         c, p = self.config, self.problem
-        agent = AgentQ(p.num_actions, c.net_arch)
+        agent = RecurrentAgentQ(p.num_actions, c.rnn_hidden_dim) if self.recurrent else AgentQ(p.num_actions,
+                                                                                              c.net_arch)
         mixer = None
         if self.mixer == "qmix":
             mixer = QMixer(p.n_agents, c.mixing_embed_dim, c.hypernet_layers, c.hypernet_embed,
@@ -182,11 +233,18 @@ class MarlLearner:
         p, c = self.problem, self.config
         agent_net, mixer_net = self._nets()
         k_agent, k_mixer = jax.random.split(key)
-        example = agent_inputs(jnp.zeros((p.n_agents, p.obs_dim)), p.n_agents, c.share_parameters)
-        if c.share_parameters:
-            agent = agent_net.init(k_agent, example[0])
+        width = p.obs_dim + (p.num_actions if self.recurrent else 0)  # rnn: the last action too
+        example = agent_inputs(jnp.zeros((p.n_agents, width)), p.n_agents, c.share_parameters)
+        if self.recurrent:
+            hidden = jnp.zeros((p.n_agents, c.rnn_hidden_dim))
+            agent_init = lambda k, h, x: agent_net.init(k, h, x)  # noqa: E731
         else:
-            agent = jax.vmap(agent_net.init)(jax.random.split(k_agent, p.n_agents), example)
+            hidden = jnp.zeros((p.n_agents, 0))
+            agent_init = lambda k, h, x: agent_net.init(k, x)  # noqa: E731
+        if c.share_parameters:
+            agent = agent_init(k_agent, hidden[0], example[0])
+        else:
+            agent = jax.vmap(agent_init)(jax.random.split(k_agent, p.n_agents), hidden, example)
         mixer = {}
         if mixer_net is not None:
             mixer = mixer_net.init(k_mixer, jnp.zeros((p.n_agents,)), jnp.zeros((p.state_dim,)))
@@ -215,6 +273,81 @@ class MarlLearner:
         explore = jax.random.uniform(k_explore, (n,)) < self.epsilon(step)
         random = jax.random.randint(k_action, (n,), 0, A)
         return jnp.where(explore, random, self.greedy(params, obs)).astype(jnp.int32)
+
+    # -- recurrent agents (agent="rnn") ---------------------------------------------------------
+    def initial_memory(self) -> AgentMemory:
+        p = self.problem
+        return AgentMemory(jnp.zeros((p.n_agents, self.config.rnn_hidden_dim)),
+                           jnp.zeros((p.n_agents, p.num_actions)))
+
+    def recurrent_q(self, params, memory: AgentMemory, obs):
+        """One step of every agent's GRU: (next hidden (..., n, H), Q-values (..., n, A))."""
+        agent_net, _ = self._nets()
+        return recurrent_q_step(agent_net, params["agent"], memory.hidden, obs, memory.last_action,
+                                self.problem.n_agents, self.config.share_parameters)
+
+    def _remember(self, hidden, actions) -> AgentMemory:
+        return AgentMemory(hidden, jax.nn.one_hot(actions, self.problem.num_actions, dtype=jnp.float32))
+
+    def act_recurrent(self, params, memory: AgentMemory, obs, key, step):
+        """ε-greedy on the GRUs' Q-values: (memory after this step, actions (n,))."""
+        k_explore, k_action = jax.random.split(key)
+        n, A = self.problem.n_agents, self.problem.num_actions
+        hidden, q = self.recurrent_q(params, memory, obs)
+        explore = jax.random.uniform(k_explore, (n,)) < self.epsilon(step)
+        random = jax.random.randint(k_action, (n,), 0, A)
+        actions = jnp.where(explore, random, jnp.argmax(q, -1)).astype(jnp.int32)
+        return self._remember(hidden, actions), actions
+
+    def greedy_step(self, params, memory, obs):
+        """Greedy actions (..., n) of either agent kind with what it carries between steps
+        (``initial_memory()`` for rnn, ``()`` for mlp): (memory, actions)."""
+        if not self.recurrent:
+            return memory, self.greedy(params, obs)
+        hidden, q = self.recurrent_q(params, memory, obs)
+        actions = jnp.argmax(q, -1).astype(jnp.int32)
+        return self._remember(hidden, actions), actions
+
+    def start_memory(self):
+        return self.initial_memory() if self.recurrent else ()
+
+    def unroll(self, params, obs, actions):
+        """Every agent's Q-values over whole episodes from a zero hidden state: obs
+        (B, T + 1, n, obs_dim), actions (B, T, n) -> (B, T + 1, n, A); step t's input holds the
+        action of step t − 1 (zeros at t = 0)."""
+        B, n, A = obs.shape[0], self.problem.n_agents, self.problem.num_actions
+        last = jnp.concatenate([jnp.zeros((B, 1, n, A)), jax.nn.one_hot(actions, A, dtype=jnp.float32)], 1)
+
+        def body(hidden, x):
+            obs_t, last_t = x
+            return self.recurrent_q(params, AgentMemory(hidden, last_t), obs_t)
+
+        hidden0 = jnp.zeros((B, n, self.config.rnn_hidden_dim))
+        _, q = jax.lax.scan(body, hidden0, (jnp.swapaxes(obs, 0, 1), jnp.swapaxes(last, 0, 1)))
+        return jnp.swapaxes(q, 0, 1)
+
+    def episode_loss_fn(self, params, target, batch: EpisodeBatch):
+        """The masked TD loss over replayed episodes: the mean of the per-step losses on the
+        episodes' valid steps (each IQL agent's counted apart)."""
+        q = self.unroll(params, batch.obs, batch.actions)  # (B, T + 1, n, A)
+        q_next = self.unroll(target, batch.obs, batch.actions)[:, 1:]
+        if self.config.double_q:
+            a_next = jnp.argmax(jax.lax.stop_gradient(q[:, 1:]), -1)
+            v_next = jnp.take_along_axis(q_next, a_next[..., None], -1)[..., 0]
+        else:
+            v_next = jnp.max(q_next, -1)  # (B, T, n)
+        v_tot = self.mix(target, v_next, batch.state[:, 1:])
+        chosen = jnp.take_along_axis(q[:, :-1], batch.actions[..., None].astype(jnp.int32), -1)[..., 0]
+        q_tot = self.mix(params, chosen, batch.state[:, :-1])
+        reward, discount, mask = batch.reward, batch.discount, batch.mask
+        if self.mixer == "none":
+            reward, discount, mask = reward[..., None], discount[..., None], jnp.broadcast_to(
+                mask[..., None], q_tot.shape)
+        y = jax.lax.stop_gradient(reward + discount * v_tot)
+        td = (q_tot - y) * mask
+        per = squared_loss(td) if self.config.loss == "mse" else huber_loss(td)
+        count = jnp.maximum(jnp.sum(mask), 1.0)
+        return jnp.sum(per) / count, (jnp.sum(per) / count, jnp.sum(q_tot * mask) / count)
 
     # -- mixing and learning -------------------------------------------------------------------
     def mix(self, params, agent_qs, state):
@@ -253,14 +386,18 @@ class MarlLearner:
         per = squared_loss(td) if self.config.loss == "mse" else huber_loss(td)
         return jnp.mean(per), (td, q)
 
-    def update(self, state: LearnerState, batch: Batch):
-        """One gradient step on a minibatch; returns (state, metrics)."""
-        grads, (td, q) = jax.grad(self.loss_fn, has_aux=True)(state.params, state.target, batch)
+    def update(self, state: LearnerState, batch: Batch | EpisodeBatch):
+        """One gradient step on a minibatch (of episodes for rnn); returns (state, metrics)."""
+        if self.recurrent:
+            grads, (loss, q_mean) = jax.grad(self.episode_loss_fn, has_aux=True)(state.params, state.target, batch)
+        else:
+            grads, (td, q) = jax.grad(self.loss_fn, has_aux=True)(state.params, state.target, batch)
+            loss = jnp.mean(squared_loss(td) if self.config.loss == "mse" else huber_loss(td))
+            q_mean = jnp.mean(q)
         updates, opt_state = self.optimizer().update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
-        loss = jnp.mean(squared_loss(td) if self.config.loss == "mse" else huber_loss(td))
         return state._replace(params=params, opt_state=opt_state, updates=state.updates + 1), {
-            "loss": loss, "q_tot_mean": jnp.mean(q)}
+            "loss": loss, "q_tot_mean": q_mean}
 
     def sync_target(self, state: LearnerState, step) -> LearnerState:
         """A hard copy into the targets after every ``target_update_interval``-th env step."""

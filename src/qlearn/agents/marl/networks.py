@@ -3,6 +3,9 @@
 - :class:`AgentQ`: an MLP from one agent's observation to its ``Q_a(o_a, ·)``. With parameter
   sharing one network serves every agent and sees the agent's id as a one-hot appended to its
   observation; without it each agent has its own parameters (stacked on a leading agent axis).
+- :class:`RecurrentAgentQ`: PyMARL's recurrent agent (Rashid et al. 2018, §4 and Fig. 2c): a ReLU
+  layer, a GRU cell over the agent's action-observation history and a linear Q head, fed the
+  observation, the agent's own last action as a one-hot, and (with sharing) its id as a one-hot.
 - :func:`vdn_mix`: Sunehag et al. 2018, ``Q_tot = Σ_a Q_a``.
 - :class:`QMixer`: Rashid et al. 2018, ``Q_tot = w2ᵀ ELU(W1ᵀ q + b1) + V(s)`` whose weights
   ``W1 (n, embed)`` and ``w2 (embed,)`` are the absolute values of hypernetworks of the global
@@ -34,6 +37,18 @@ class AgentQ(nn.Module):
         for width in self.net_arch:
             x = nn.relu(nn.Dense(width)(x))
         return nn.Dense(self.num_actions)(x)
+
+
+class RecurrentAgentQ(nn.Module):
+    num_actions: int
+    hidden_dim: int = 64
+
+    @nn.compact
+    def __call__(self, hidden: jnp.ndarray, x: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """One step: ``hidden`` (..., H) and input ``x`` (..., d) -> (next hidden, Q (..., A))."""
+        x = nn.relu(nn.Dense(self.hidden_dim)(x.astype(jnp.float32)))
+        hidden, _ = nn.GRUCell(self.hidden_dim)(hidden, x)
+        return hidden, nn.Dense(self.num_actions)(hidden)
 
 
 class QMixer(nn.Module):
@@ -91,3 +106,15 @@ def agent_q_values(net: AgentQ, params, obs: jnp.ndarray, n_agents: int, share: 
     x = jnp.moveaxis(x, -2, 0)  # (n, ..., d)
     q = jax.vmap(net.apply)(params, x)
     return jnp.moveaxis(q, 0, -2)
+
+
+def recurrent_q_step(net: RecurrentAgentQ, params, hidden: jnp.ndarray, obs: jnp.ndarray, last_action: jnp.ndarray,
+                     n_agents: int, share: bool) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """One step of every agent's GRU: hidden (..., n, H), obs (..., n, obs_dim) and the agents'
+    last actions as one-hots (..., n, A) -> (next hidden, Q-values (..., n, A))."""
+    x = agent_inputs(jnp.concatenate([obs.astype(jnp.float32), last_action], -1), n_agents, share)
+    if share:
+        return net.apply(params, hidden, x)
+    hidden, x = jnp.moveaxis(hidden, -2, 0), jnp.moveaxis(x, -2, 0)
+    hidden, q = jax.vmap(net.apply)(params, hidden, x)
+    return jnp.moveaxis(hidden, 0, -2), jnp.moveaxis(q, 0, -2)
