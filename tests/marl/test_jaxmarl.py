@@ -62,3 +62,21 @@ def test_jaxmarl_checkpoint_resume_is_bit_identical(tmp_path):
     for a, b in zip(jax.tree.leaves(whole.params), jax.tree.leaves(run.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     np.testing.assert_array_equal(whole.episode_returns, run.episode_returns)
+
+
+@pytest.mark.slow  # compiling MPE into the episode-replay chunk
+def test_rnn_agents_replay_26_step_episodes(tmp_path):
+    from qlearn.train.marl import MarlTrainer
+
+    t = MarlTrainer(NAME, "vdn", steps=260, seeds=2, agent="rnn", train_freq=26, learning_starts=52, batch_size=4,
+                    rnn_hidden_dim=16)
+    assert t.episode_len == 26  # max_steps + 1
+    run = t.train()
+    assert list(run.num_episodes) == [10, 10] and np.all(run.episode_lengths == 26)
+    store = t.carry.buffer.storage
+    np.testing.assert_array_equal(np.asarray(store.mask[:, :10]), 1.0)  # every episode fills all 26 steps
+    assert int(np.asarray(t.carry.buffer.size)[0]) == 10
+    ev = run.evaluate(2)
+    assert ev.shape == (2, 2) and np.all(ev < 0)
+    with pytest.raises(QLearnError, match="recurrent"):
+        run.predict(np.zeros((3, 18)))

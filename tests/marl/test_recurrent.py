@@ -88,7 +88,7 @@ def test_unroll_is_the_step_by_step_gru_from_a_zero_hidden_state():
     batch = _episodes(jax.random.PRNGKey(1))
     q = learner.unroll(params, batch.obs, batch.actions)  # (B, T + 1, n, A)
     for b in range(2):
-        memory = learner.initial_memory()
+        memory = learner.start_memory()
         for t in range(5):
             hidden, q_t = learner.recurrent_q(params, memory, batch.obs[b, t])
             np.testing.assert_allclose(q[b, t], q_t, rtol=1e-5, atol=1e-6)
@@ -127,6 +127,28 @@ def test_masked_loss_ignores_padding(config_cls):
     assert loss_and_grads(reached)[0] != pytest.approx(loss)
 
 
+def test_lambda_returns_by_hand():
+    from qlearn.agents.marl.learner import lambda_returns
+
+    r = jnp.array([[1.0, 2.0, 9.0]])
+    v = jnp.array([[10.0, 20.0, 99.0]])
+    mask = jnp.array([[1.0, 1.0, 0.0]])  # two steps, then padding
+    truncated, terminated = jnp.array([[0.5, 0.5, 0.5]]), jnp.array([[0.5, 0.0, 0.5]])
+    # the last valid step bootstraps on V: G_1 = 2 + 0.5·20 = 12, G_0 = 1 + 0.5(0.5·10 + 0.5·12) = 6.5
+    np.testing.assert_allclose(lambda_returns(r, truncated, v, mask, 0.5)[0, :2], [6.5, 12.0])
+    np.testing.assert_allclose(lambda_returns(r, terminated, v, mask, 0.5)[0, :2], [4.0, 2.0])
+    np.testing.assert_allclose(lambda_returns(r, truncated, v, mask, 1.0)[0, :2], [7.0, 12.0])
+    np.testing.assert_allclose(lambda_returns(r, truncated, v, mask, 0.0), r + truncated * v)
+    # per agent (IQL): (B, T, n) values against (B, T, 1) rewards
+    per_agent = lambda_returns(r[..., None], truncated[..., None], jnp.stack([v, 2 * v], -1), mask, 0.5)
+    np.testing.assert_allclose(per_agent[0, :2, 1], [11.5, 22.0])  # 2v: G_1 = 2 + 0.5·40, G_0 = 1 + 0.5(10 + 11)
+    learner = _learner(td_lambda=0.5)
+    state = learner.init(jax.random.PRNGKey(0))
+    batch = _episodes(jax.random.PRNGKey(1))
+    one_step = _learner().episode_loss_fn(state.params, state.target, batch)[0]
+    assert float(learner.episode_loss_fn(state.params, state.target, batch)[0]) != pytest.approx(float(one_step))
+
+
 # -- the driver ------------------------------------------------------------------------------
 def test_acting_memory_and_episode_arrays_restart_with_each_episode():
     """A chunk of 4 steps on cue-memory (3-step episodes): the first episode is in the ring, and
@@ -143,7 +165,7 @@ def test_acting_memory_and_episode_arrays_restart_with_each_episode():
     np.testing.assert_array_equal(carry.episode.mask, [1, 0, 0])
     np.testing.assert_array_equal(carry.episode.obs[2:], 0.0)
     params = jax.tree.map(lambda x: x[0], t.carry.learner.params)
-    hidden, q = t.learner.recurrent_q(params, t.learner.initial_memory(), jnp.asarray(carry.episode.obs[0]))
+    hidden, q = t.learner.recurrent_q(params, t.learner.start_memory(), jnp.asarray(carry.episode.obs[0]))
     np.testing.assert_allclose(carry.memory.hidden, hidden, rtol=1e-6)
     np.testing.assert_array_equal(carry.memory.last_action, np.eye(2)[np.asarray(q).argmax(-1)])
     np.testing.assert_array_equal(carry.episode.actions[0], np.asarray(q).argmax(-1))
@@ -216,6 +238,8 @@ def test_episode_limit_cuts_a_game_without_a_bound():
     (dict(agent="rnn", rnn_hidden_dim=0), "rnn_hidden_dim must be an integer in"),
     (dict(agent="rnn", episode_limit=-1), "episode_limit must be an integer in"),
     (dict(episode_limit=5), "episode_limit is read only with agent='rnn'"),
+    (dict(td_lambda=0.8), "td_lambda is read only with agent='rnn'"),
+    (dict(agent="rnn", td_lambda=1.5), "td_lambda must be a number in"),
     (dict(agent="rnn", episode_limit=5), "'two-step' ends within 2 steps, so leave episode_limit at 0"),
 ])
 def test_bad_options_are_one_sentence(kwargs, words):

@@ -116,27 +116,33 @@ def cue_memory(delay: int = 2) -> MarkovGame:
 
 
 def longest_episode(game: MarkovGame) -> int | None:
-    """The most steps an episode of ``game`` can last: its time limit, or the longest path of
-    non-ending transitions from a start state plus the ending step when they form no cycle
-    (every episode then ends by itself); None when neither bounds it."""
+    """The most steps an episode of ``game`` can last: its time limit, or, when the transitions
+    that do not end the episode form no cycle among the states reachable from a start state
+    (every episode then ends by itself), the longest path of them plus the ending step; None
+    when neither bounds it."""
     S = game.num_states
-    edges = (game.transitions > 0) & ~game.terminates
-    succ = edges.reshape(S, -1, S).any(1)  # (S, S) some joint action moves s -> s' without ending
-    depth = np.full(S, -1)  # the longest run of non-ending steps from s; -2 while on the stack
+    moves = ((game.transitions > 0) & ~game.terminates).reshape(S, -1, S).any(1)  # (S, S): s -> s' goes on
+    reachable = game.initial > 0
+    frontier = reachable.copy()
+    while frontier.any():
+        frontier = moves[frontier].any(0) & ~reachable
+        reachable |= frontier
+    moves = moves & reachable[:, None]
+    indegree = moves.sum(0)
+    order, ready = [], [s for s in range(S) if reachable[s] and indegree[s] == 0]
+    while ready:  # Kahn's topological order; states left out lie on a cycle
+        s = ready.pop()
+        order.append(s)
+        for t in np.flatnonzero(moves[s]):
+            indegree[t] -= 1
+            if indegree[t] == 0:
+                ready.append(int(t))
     bound = None
-
-    def visit(s: int) -> int:
-        if depth[s] == -2:
-            raise RecursionError  # a cycle
-        if depth[s] < 0:
-            depth[s] = -2
-            depth[s] = max((1 + visit(int(t)) for t in np.flatnonzero(succ[s])), default=0)
-        return int(depth[s])
-
-    try:
-        bound = 1 + max(visit(int(s)) for s in np.flatnonzero(game.initial > 0))
-    except RecursionError:
-        pass
+    if len(order) == int(reachable.sum()):
+        depth = np.zeros(S, np.int64)  # the most non-ending steps from s
+        for s in reversed(order):
+            depth[s] = max((depth[t] + 1 for t in np.flatnonzero(moves[s])), default=0)
+        bound = 1 + int(depth[game.initial > 0].max())
     if game.time_limit is not None:
         return game.time_limit if bound is None else min(bound, game.time_limit)
     return bound

@@ -95,12 +95,12 @@ def make_episode_driver(learner: MarlLearner, env: Any, T: int, build):
         empty = empty_episode(problem, T)
         buffer = uniform.init(empty, c.buffer_size)
         return EpisodeCarry(learner.init(k_learner), buffer, env_state, obs, gs, jnp.zeros(()),
-                            jnp.zeros((), jnp.int32), learner.initial_memory(), empty)
+                            jnp.zeros((), jnp.int32), learner.start_memory(), empty)
 
     def chunk_one(carry: EpisodeCarry, run_key, values, chunk_index, start_step, length):
         keys = jax.random.split(jax.random.fold_in(run_key, chunk_index), (length, 3))
         learner_ = build(values)
-        start = learner.initial_memory()
+        start = learner.start_memory()
         empty = empty_episode(problem, T)
 
         def body(cr: EpisodeCarry, xs):

@@ -85,6 +85,8 @@ class MarlConfig:
     episode_limit: int = field(default=0, metadata=help_text(
         "agent=rnn on a game with no time limit and no bound of its own: cut its episodes after this "
         "many steps (they bootstrap), the length of the replayed episodes; 0: the env's own bound."))
+    td_lambda: float = field(default=0.0, metadata=help_text(
+        "agent=rnn: λ of TD(λ) targets over the replayed episode (pymarl2's td_lambda); 0: one-step targets."))
 
     mixer: ClassVar[str] = "none"
     default_env: ClassVar[str] = "two-step"
@@ -108,9 +110,11 @@ class MarlConfig:
         check_choice("agent", self.agent, AGENTS)
         check_range("rnn_hidden_dim", self.rnn_hidden_dim, 1, integer=True)
         check_range("episode_limit", self.episode_limit, 0, integer=True)
-        if self.agent == "mlp" and self.episode_limit:
-            raise QLearnError(f"episode_limit is read only with agent='rnn' (mlp agents replay single "
-                              f"transitions), got episode_limit={self.episode_limit} with agent='mlp'.")
+        check_range("td_lambda", self.td_lambda, 0, 1)
+        for name in ("episode_limit", "td_lambda"):
+            if self.agent == "mlp" and getattr(self, name):
+                raise QLearnError(f"{name} is read only with agent='rnn' (mlp agents replay single transitions), "
+                                  f"got {name}={getattr(self, name)} with agent='mlp'.")
 
 
 @dataclass(frozen=True)
@@ -235,12 +239,11 @@ class MarlLearner:
         k_agent, k_mixer = jax.random.split(key)
         width = p.obs_dim + (p.num_actions if self.recurrent else 0)  # rnn: the last action too
         example = agent_inputs(jnp.zeros((p.n_agents, width)), p.n_agents, c.share_parameters)
-        if self.recurrent:
-            hidden = jnp.zeros((p.n_agents, c.rnn_hidden_dim))
-            agent_init = lambda k, h, x: agent_net.init(k, h, x)  # noqa: E731
-        else:
-            hidden = jnp.zeros((p.n_agents, 0))
-            agent_init = lambda k, h, x: agent_net.init(k, x)  # noqa: E731
+        hidden = jnp.zeros((p.n_agents, c.rnn_hidden_dim if self.recurrent else 0))
+
+        def agent_init(k, h, x):
+            return agent_net.init(k, h, x) if self.recurrent else agent_net.init(k, x)
+
         if c.share_parameters:
             agent = agent_init(k_agent, hidden[0], example[0])
         else:
@@ -275,8 +278,11 @@ class MarlLearner:
         return jnp.where(explore, random, self.greedy(params, obs)).astype(jnp.int32)
 
     # -- recurrent agents (agent="rnn") ---------------------------------------------------------
-    def initial_memory(self) -> AgentMemory:
+    def start_memory(self):
+        """What the agents carry into an episode's first step: zeros (rnn), nothing (mlp: ())."""
         p = self.problem
+        if not self.recurrent:
+            return ()
         return AgentMemory(jnp.zeros((p.n_agents, self.config.rnn_hidden_dim)),
                            jnp.zeros((p.n_agents, p.num_actions)))
 
@@ -301,15 +307,12 @@ class MarlLearner:
 
     def greedy_step(self, params, memory, obs):
         """Greedy actions (..., n) of either agent kind with what it carries between steps
-        (``initial_memory()`` for rnn, ``()`` for mlp): (memory, actions)."""
+        (from ``start_memory()``): (memory, actions)."""
         if not self.recurrent:
             return memory, self.greedy(params, obs)
         hidden, q = self.recurrent_q(params, memory, obs)
         actions = jnp.argmax(q, -1).astype(jnp.int32)
         return self._remember(hidden, actions), actions
-
-    def start_memory(self):
-        return self.initial_memory() if self.recurrent else ()
 
     def unroll(self, params, obs, actions):
         """Every agent's Q-values over whole episodes from a zero hidden state: obs
@@ -343,7 +346,10 @@ class MarlLearner:
         if self.mixer == "none":
             reward, discount, mask = reward[..., None], discount[..., None], jnp.broadcast_to(
                 mask[..., None], q_tot.shape)
-        y = jax.lax.stop_gradient(reward + discount * v_tot)
+        if self.config.td_lambda:
+            y = jax.lax.stop_gradient(lambda_returns(reward, discount, v_tot, batch.mask, self.config.td_lambda))
+        else:
+            y = jax.lax.stop_gradient(reward + discount * v_tot)
         td = (q_tot - y) * mask
         per = squared_loss(td) if self.config.loss == "mse" else huber_loss(td)
         count = jnp.maximum(jnp.sum(mask), 1.0)
@@ -404,6 +410,25 @@ class MarlLearner:
         due = (step + 1) % self.config.target_update_interval == 0
         target = jax.tree.map(lambda t, p: jnp.where(due, p, t), state.target, state.params)
         return state._replace(target=target)
+
+
+def lambda_returns(reward, discount, v_next, mask, lam):
+    """TD(λ) targets over episodes (Sutton & Barto 2018, §12.1; pymarl2's ``td_lambda``):
+    ``G_t = r_t + d_t ((1 − λ) V_{t+1} + λ G_{t+1})``, where ``G_{t+1}`` is ``V_{t+1}`` past the
+    episode's last valid step (a truncated episode bootstraps there; ``d_t`` = 0 ends a terminated
+    one). ``reward``/``discount`` (B, T) or (B, T, 1), ``v_next`` (B, T[, n]) the target values of
+    the states reached, ``mask`` (B, T); λ = 0 gives the one-step targets."""
+    valid_next = jnp.concatenate([mask[:, 1:], jnp.zeros_like(mask[:, :1])], 1) > 0
+    valid_next = valid_next.reshape(valid_next.shape + (1,) * (v_next.ndim - 2))
+
+    def back(g_next, x):
+        r, d, v, more = x
+        g = r + d * ((1 - lam) * v + lam * jnp.where(more, g_next, v))
+        return g, g
+
+    xs = tuple(jnp.swapaxes(jnp.broadcast_to(x, v_next.shape), 0, 1) for x in (reward, discount, v_next, valid_next))
+    _, g = jax.lax.scan(back, jnp.zeros_like(xs[2][0]), xs, reverse=True)
+    return jnp.swapaxes(g, 0, 1)
 
 
 def make_marl_learner(config: MarlConfig, problem: Problem, total_steps: int) -> MarlLearner:
