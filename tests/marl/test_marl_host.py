@@ -132,3 +132,49 @@ def test_host_loop_reuses_its_programs_across_run_time_values():
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     np.testing.assert_array_equal(second.episode_returns, alone.episode_returns)
     assert not np.array_equal(second.episode_returns, first.episode_returns)
+
+
+RNN = dict(HP, agent="rnn", rnn_hidden_dim=16)
+
+
+def test_host_loop_rnn_agents_learn_the_two_step_export_and_resume_mid_episode(tmp_path):
+    """Recurrent agents on the host loop: 2-step episodes (the export's bound) in the episode
+    ring, QMIX at the optimum 8 from ε = 1 data, and a resume inside an episode (the GRUs'
+    memory and the episode in progress in the checkpoint) bit for bit."""
+    import jax
+
+    from qlearn.train.marl import MarlTrainer
+
+    kw = dict(steps=1501, seeds=2, chunk_steps=751, **RNN)
+    whole = MarlTrainer("pettingzoo:two-step", "qmix", **kw)
+    assert whole.episode_len == 2
+    whole_run = whole.train()
+    np.testing.assert_array_equal(whole_run.evaluate(3), np.full((2, 3), 8.0))
+    ring = whole.carry.agent.buffer
+    assert int(np.asarray(ring.size)[0]) == 751  # two chunks of 751 steps: 751 episodes of 2 steps
+    np.testing.assert_array_equal(np.asarray(ring.storage.mask[0, :751]), 1.0)
+    np.testing.assert_array_equal(np.asarray(ring.storage.state[0, :751, 0]).argmax(-1), 0)  # each starts in 1
+    # the run ends with an episode: the next one starts from zero memory and an empty episode
+    np.testing.assert_array_equal(np.asarray(whole.carry.agent.memory.hidden), 0.0)
+    np.testing.assert_array_equal(np.asarray(whole.carry.agent.episode.mask), 0.0)
+    t = MarlTrainer("pettingzoo:two-step", "qmix", **kw)
+    t.run_chunk()
+    assert np.all(t.carry.episode_length == 1) and np.all(np.asarray(t.carry.agent.length) == 1)
+    assert np.any(np.asarray(t.carry.agent.memory.hidden) != 0)
+    t.checkpoint(tmp_path / "ck")
+    run = MarlTrainer.restore(tmp_path / "ck").train()
+    for a, b in zip(jax.tree.leaves(whole_run.params), jax.tree.leaves(run.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(run.episode_returns, whole_run.episode_returns)
+
+
+def test_host_loop_rnn_needs_a_bound_on_the_episodes():
+    from qlearn.envs.games import MarkovGame
+
+    loop = MarkovGame(np.ones((1, 2, 2, 1)), np.ones((2, 1, 2, 2)), name="loop").as_pettingzoo()
+    with pytest.raises(QLearnError, match="states no bound on their length .* set episode_limit"):
+        ql.train(loop, algo="vdn", steps=10, agent="rnn")
+    run = ql.train(loop, algo="vdn", steps=30, agent="rnn", episode_limit=3, batch_size=2, learning_starts=5)
+    np.testing.assert_array_equal(run.episode_lengths[0], [3] * 10)  # cut at episode_limit by the loop
+    with pytest.raises(QLearnError, match="leave episode_limit at 0"):
+        ql.train("pettingzoo:two-step", algo="vdn", steps=10, agent="rnn", episode_limit=4)

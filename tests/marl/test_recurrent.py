@@ -247,12 +247,6 @@ def test_bad_options_are_one_sentence(kwargs, words):
         ql.train("two-step", algo="qmix", steps=10, **kwargs)
 
 
-def test_rnn_on_the_pettingzoo_host_loop_is_one_sentence():
-    pytest.importorskip("pettingzoo")
-    with pytest.raises(QLearnError, match="not on the PettingZoo host loop"):
-        ql.train("pettingzoo:two-step", algo="vdn", steps=10, agent="rnn")
-
-
 def test_cli_flags(cli):
     r = cli("train", "cue-memory", "--algo", "qmix", "--agent", "gru", "--steps", "10")
     assert r.code == 2 and "agent must be one of mlp, rnn" in r.err

@@ -202,10 +202,13 @@ class MarlTrainer:
             self.game = None
             self.problem = self.env.problem()
             self.learner = learner_for(algo, self.config, self.problem, self.total_steps)
-            from qlearn.train.marl_host import MarlHostDriver
+            from qlearn.train.marl_host import MarlHostDriver, host_episode_limit
 
-            key = (program_key(algo, self.config), "host", self.problem, self.total_steps)
-            self.host = MarlHostDriver(self.learner, self.env, self.seeds, self.seed, build, self.values, key)
+            if self.config.agent == "rnn":
+                self.episode_len = host_episode_limit(self.config, self.env)
+            key = (program_key(algo, self.config), "host", self.problem, self.total_steps, self.episode_len)
+            self.host = MarlHostDriver(self.learner, self.env, self.seeds, self.seed, build, self.values, key,
+                                       self.episode_len)
             self.carry = self.host.init(init_keys)
         else:
             self.host = None

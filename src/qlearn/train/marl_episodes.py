@@ -11,7 +11,7 @@ the same env-step clock as for mlp agents (``learning_starts``, ``train_freq`` a
 Acting keeps each agent's GRU hidden state and last action in the carry (``AgentMemory``), zeroed
 when an episode starts.
 
-:func:`greedy_episode_returns` is the greedy return of recurrent agents on a built-in task: the
+:func:`greedy_evaluator` gives the greedy return of recurrent agents on a built-in task: the
 state no longer fixes the agents' actions (their history does), so the joint policy is played
 out — exactly from every start state when the game's transitions are deterministic (every
 built-in task's), else as the mean of :data:`MONTE_CARLO_EPISODES` sampled episodes.

@@ -136,9 +136,45 @@ class PettingZooEnv:
             return obs.reshape(-1)
 
 
+    def episode_bound(self) -> int | None:
+        """The most steps an episode lasts, where the env says: a game export's time limit or
+        longest episode (``coop.longest_episode``), else the env's ``max_cycles`` (MPE's)."""
+        from qlearn.envs.coop import longest_episode
+
+        game = getattr(self.proto, "game", None)
+        if game is not None:
+            bound, limit = longest_episode(game), getattr(self.proto, "limit", None)
+            return limit if bound is None else bound if limit is None else min(bound, limit)
+        cycles = getattr(getattr(self.proto, "unwrapped", self.proto), "max_cycles", None)
+        return int(cycles) if isinstance(cycles, int) and cycles > 0 else None
+
+
+def host_episode_limit(config: Any, env: PettingZooEnv) -> int:
+    """T for recurrent agents on the host loop: the env's bound, else ``episode_limit`` (at which
+    the loop then cuts the env's episodes; they bootstrap)."""
+    bound = env.episode_bound()
+    if bound is not None and config.episode_limit:
+        raise QLearnError(f"episode_limit is for envs whose episodes have no known bound; '{env.name}' ends "
+                          f"within {bound} steps, so leave episode_limit at 0.")
+    if bound is None and not config.episode_limit:
+        raise QLearnError(f"agent='rnn' replays whole episodes, and '{env.name}' states no bound on their length "
+                          "(no max_cycles); set episode_limit to the longest episode to replay (e.g. episode_limit=50).")
+    return int(bound or config.episode_limit)
+
+
 class AgentCarry(NamedTuple):
     learner: Any
     buffer: Any
+
+
+class RecurrentAgentCarry(NamedTuple):
+    """The device side of recurrent agents on the host loop (``marl_episodes``' layout)."""
+
+    learner: Any
+    buffer: Any  # a ring of episodes
+    memory: Any  # AgentMemory: the GRUs' hidden states and last actions
+    episode: Any  # the episode in progress (EpisodeBatch, unbatched)
+    length: Any  # its steps so far
 
 
 class HostCarry(NamedTuple):
@@ -155,11 +191,15 @@ class HostPrograms(NamedTuple):
     learn: Any  # (AgentCarry, Batch, keys, values, step) -> (AgentCarry, metrics, trained)
 
 
-def host_programs(learner, build) -> HostPrograms:
+def host_programs(learner, build, episode_len: int | None = None) -> HostPrograms:
     """The host loop's jitted calls, over seeds; ``build(values)`` makes the learner inside them
     from one seed's run-time hyperparameters (``learner``: the same learner with the run's own
-    values, for what does not depend on them: the sizes and the buffer)."""
+    values, for what does not depend on them: the sizes and the buffer). Recurrent agents replay
+    episodes of ``episode_len`` steps."""
     from qlearn.train.marl_step import example_item, train_step
+
+    if learner.recurrent:
+        return recurrent_host_programs(learner, build, episode_len)
 
     item = example_item(learner.problem)
     capacity = learner.config.buffer_size
@@ -176,16 +216,51 @@ def host_programs(learner, build) -> HostPrograms:
     return HostPrograms(init, act, learn)
 
 
+def recurrent_host_programs(learner, build, T: int) -> HostPrograms:
+    """As :func:`host_programs` for ``agent="rnn"``: ``act`` also returns the agents' memory after
+    the step, and ``learn`` takes the step's done flags (it records the step into the episode in
+    progress, stores a finished episode, trains, and starts the next episode's memory)."""
+    from qlearn.train.marl_episodes import empty_episode, record_step
+    from qlearn.train.marl_step import train_step
+
+    empty = empty_episode(learner.problem, T)
+
+    def init_one(k, values):
+        return RecurrentAgentCarry(build(values).init(k), uniform.init(empty, learner.config.buffer_size),
+                                   learner.start_memory(), empty, jnp.zeros((), jnp.int32))
+
+    def act_one(agent: RecurrentAgentCarry, o, k, values, step):
+        memory, actions = build(values).act_recurrent(agent.learner.params, agent.memory, o, k, step)
+        return agent._replace(memory=memory), actions
+
+    def learn_one(agent: RecurrentAgentCarry, item: Batch, done, key, values, step):
+        episode = record_step(agent.episode, agent.length, item.obs, item.state, item.actions, item.reward,
+                              item.discount, item.next_obs, item.next_state)
+        buffer = uniform.add(agent.buffer, jax.tree.map(lambda x: x[None], episode), valid=done)
+        ls, metrics, trained = train_step(build(values), agent.learner, buffer, key, step)
+        fresh = lambda now, new: jnp.where(done, new, now)  # noqa: E731  (a new episode starts)
+        agent = RecurrentAgentCarry(ls, buffer, jax.tree.map(fresh, agent.memory, learner.start_memory()),
+                                    jax.tree.map(fresh, episode, empty), fresh(agent.length + 1, 0))
+        return agent, metrics, trained
+
+    init = jax.jit(jax.vmap(init_one))
+    act = jax.jit(jax.vmap(act_one, in_axes=(0, 0, 0, 0, None)))
+    learn = jax.jit(jax.vmap(learn_one, in_axes=(0, 0, 0, 0, 0, None)))
+    return HostPrograms(init, act, learn)
+
+
 class MarlHostDriver:
     """``build``, ``values`` and ``key``: the learner built from run-time values, those values
     (one per seed) and the program cache's key (None: programs of this driver only)."""
 
     def __init__(self, learner, env: PettingZooEnv, seeds: int, seed: int, build=None, values: dict | None = None,
-                 key: Any = None):
+                 key: Any = None, episode_len: int | None = None):
         self.learner, self.env, self.seeds, self.seed = learner, env, seeds, seed
+        self.episode_len = episode_len  # recurrent agents: episodes are cut here (at most the env's bound)
         self.envs = [env.factory() for _ in range(seeds)]
         self.values = {} if values is None else values
-        self.programs = cached(_PROGRAMS, key, lambda: host_programs(learner, build or (lambda values: learner)))
+        self.programs = cached(_PROGRAMS, key, lambda: host_programs(learner, build or (lambda values: learner),
+                                                                     episode_len))
         self._episodes = 0
         self._logged: list[np.ndarray] = []  # per chunk: (length, seeds, n) joint actions sent
 
@@ -222,6 +297,8 @@ class MarlHostDriver:
             dones[i] = not env.agents or all(term.get(a, False) or trunc.get(a, False) for a in live)
             ret[i] += reward[i]
             n[i] += 1
+            if self.episode_len is not None and n[i] >= self.episode_len:
+                dones[i] = True  # the replayed episodes' length: cut here (it bootstraps unless terminated)
             if dones[i]:
                 nobs[i], ngs[i] = self._reset(i)
             else:
@@ -237,15 +314,22 @@ class MarlHostDriver:
         log = np.zeros((length, self.seeds, len(self.env.agents)), np.int32)
         for t in range(length):
             step = start_step + t
-            actions = np.asarray(self.programs.act(agent.learner, jnp.asarray(obs), jnp.asarray(keys[:, t, 0]),
-                                                   self.values, step))
+            if self.episode_len is None:
+                actions = self.programs.act(agent.learner, jnp.asarray(obs), jnp.asarray(keys[:, t, 0]),
+                                            self.values, step)
+            else:  # recurrent: the agents' memory moves on with the step
+                agent, actions = self.programs.act(agent, jnp.asarray(obs), jnp.asarray(keys[:, t, 0]), self.values,
+                                                   step)
+            actions = np.asarray(actions)
             log[t] = actions
             reward, discount, next_obs, next_gs, dones, nobs, ngs = self._step_envs(actions, obs, gs, ret, n)
             out["done"][:, t], out["episode_return"][:, t], out["episode_length"][:, t] = dones, ret, n
             ret[dones], n[dones] = 0.0, 0
             item = Batch(jnp.asarray(obs), jnp.asarray(gs), jnp.asarray(actions), jnp.asarray(reward),
                          jnp.asarray(discount), jnp.asarray(next_obs), jnp.asarray(next_gs))
-            agent, metrics, trained = self.programs.learn(agent, item, jnp.asarray(keys[:, t, 1]), self.values, step)
+            done_now = (jnp.asarray(dones),) if self.episode_len is not None else ()
+            agent, metrics, trained = self.programs.learn(agent, item, *done_now, jnp.asarray(keys[:, t, 1]),
+                                                          self.values, step)
             out["loss"][:, t], out["q_tot_mean"][:, t] = np.asarray(metrics["loss"]), np.asarray(metrics["q_tot_mean"])
             out["trained"][:, t] = np.asarray(trained)
             obs, gs = nobs, ngs
@@ -301,7 +385,7 @@ def evaluate_host(run, env, episodes: int, seed: int | None = None) -> np.ndarra
     episodes = check_range("episodes", episodes, 1, integer=True)
     greedy = run._cache.get("greedy_jit")
     if greedy is None:  # compiled once per run, not once per call
-        greedy = run._cache["greedy_jit"] = jax.jit(run.learner.greedy)
+        greedy = run._cache["greedy_jit"] = jax.jit(run.learner.greedy_step)  # rnn: with the GRUs' memory
     out = np.zeros((run.seeds, episodes))
     base = 10_000 if seed is None else int(seed)
     for s in range(run.seeds):
@@ -309,10 +393,11 @@ def evaluate_host(run, env, episodes: int, seed: int | None = None) -> np.ndarra
         e = env.factory()
         for k in range(episodes):
             obs, _ = e.reset(seed=base + k)
-            total, steps = 0.0, 0
+            total, steps, memory = 0.0, 0, run.learner.start_memory()
             while e.agents and steps < 100_000:
                 o = env.observations(obs)
-                acts = np.asarray(greedy(params, jnp.asarray(o)))
+                memory, acts = greedy(params, memory, jnp.asarray(o))
+                acts = np.asarray(acts)
                 live = list(e.agents)
                 obs, r, term, trunc, _ = e.step({a: int(acts[env.agents.index(a)]) for a in live})
                 total += float(np.mean([r[a] for a in live]))

@@ -10,7 +10,6 @@ from typing import Any
 
 from qlearn.agents.marl.learner import MarlLearner, Problem
 from qlearn.envs.coop import check_cooperative
-from qlearn.errors import QLearnError
 
 MARL_FORMAT = 1
 
@@ -46,16 +45,19 @@ def resolve_marl_env(env: Any) -> Any:
 
 
 def check_marl_env(algo: str, config: Any, env: Any) -> None:
-    """What the CLI checks before it writes a file: a cooperative multi-agent env (and one the
-    jitted driver runs, for recurrent agents)."""
+    """What the CLI checks before it writes a file: a cooperative multi-agent env (and, for
+    recurrent agents, a bound on the length of the episodes they replay)."""
+    recurrent = getattr(config, "agent", "mlp") == "rnn"
     if getattr(env, "host", False):
-        if getattr(config, "agent", "mlp") == "rnn":
-            raise QLearnError(f"agent='rnn' runs on the built-in cooperative tasks and JaxMARL envs only, not on "
-                              f"the PettingZoo host loop ('{env.name}'); use agent='mlp' there.")
         env.check(algo)
-    elif not getattr(env, "jax_marl", False):  # a JaxMARL env checked itself when it was built
+        if recurrent:
+            from qlearn.train.marl_host import host_episode_limit
+
+            host_episode_limit(config, env)
+        return
+    if not getattr(env, "jax_marl", False):  # a JaxMARL env checked itself when it was built
         env = check_cooperative(algo, env)
-    if getattr(config, "agent", "mlp") == "rnn" and not getattr(env, "host", False):
+    if recurrent:
         from qlearn.train.marl_episodes import episode_limit
 
         episode_limit(config, env)  # one sentence where no episode length bounds the replay
