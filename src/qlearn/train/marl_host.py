@@ -22,6 +22,10 @@ What the loop assumes and does:
 - the team reward is the mean of the agents' rewards (for a common-payoff game, the payoff);
 - an episode ends when every agent is terminated or truncated; it bootstraps unless every
   live agent was terminated.
+Recurrent agents (``agent="rnn"``): the device side also holds the agents' GRU memory and the
+episode in progress, and finished episodes go into a ring of episodes (``marl_episodes``' layout);
+T is the env's bound on its episodes (a game export's, or ``max_cycles`` as MPE's has), else
+``episode_limit``, at which the loop cuts the env's episodes (they bootstrap).
 Resume: a PettingZoo env cannot be saved in general (no pickle in qlearn's checkpoints), so, as
 the Gymnasium host loop does, the driver logs every joint action it sends; a checkpoint keeps the
 log and the current observations, and restoring makes fresh envs, resets them with the run's
