@@ -200,6 +200,23 @@ def test_same_seed_same_run_different_seeds_differ_and_resume_is_bit_identical(r
     assert not np.allclose(_leaves(other.carry.learner.params)[0], after_one[0])
 
 
+def test_run_time_values_share_the_rnn_program(rnn_run):
+    """learning_rate, γ and the ε schedule stay inputs of the rnn program: other values compile
+    nothing new and give another run."""
+    from qlearn.train import marl
+
+    programs = len(marl._PROGRAMS)
+    hp = dict(HP, learning_rate=2e-3, gamma=0.9)
+    t = MarlTrainer("cue-memory", "vdn", steps=STEPS, seeds=SEEDS, chunk_steps=CHUNK, agent="rnn",
+                    exploration_final_eps=0.2, **hp)
+    metrics = t.run_chunk()
+    assert len(marl._PROGRAMS) == programs
+    assert metrics["epsilon"] == pytest.approx(1 - 0.8 * CHUNK / (0.5 * STEPS))  # 1 -> 0.2 over 750 steps
+    fresh = _trainer()
+    fresh.run_chunk()
+    assert not np.allclose(_leaves(t.carry.learner.params)[0], _leaves(fresh.carry.learner.params)[0])
+
+
 def test_played_greedy_return_equals_policy_evaluation_for_mlp_agents():
     """The rnn agents' evaluator (playing the policy out from every start state) against the
     exact policy evaluation, on mlp agents where both apply."""
