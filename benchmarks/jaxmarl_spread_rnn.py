@@ -46,7 +46,8 @@ def main(argv=None) -> dict:
 
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     command = "python benchmarks/jaxmarl_spread_rnn.py " + " ".join(
-        [f"--steps {args.steps}", f"--seeds {args.seeds}", f"--variants {args.variants}", f"--episodes {args.episodes}"])
+        [f"--steps {args.steps}", f"--seeds {args.seeds}", f"--variants {args.variants}",
+         f"--episodes {args.episodes}"])
     result = {"command": command, "env": ENV, "steps": args.steps, "seeds": args.seeds, "episodes": args.episodes,
               "machine": f"{os.cpu_count()} CPUs, {platform.platform()}", "uptime_before": uptime, "learners": {}}
     out = Path(args.out)

@@ -162,7 +162,8 @@ def host_episode_limit(config: Any, env: PettingZooEnv) -> int:
                           f"within {bound} steps, so leave episode_limit at 0.")
     if bound is None and not config.episode_limit:
         raise QLearnError(f"agent='rnn' replays whole episodes, and '{env.name}' states no bound on their length "
-                          "(no max_cycles); set episode_limit to the longest episode to replay (e.g. episode_limit=50).")
+                          "(no max_cycles); set episode_limit to the longest episode to replay "
+                          "(e.g. episode_limit=50).")
     return int(bound or config.episode_limit)
 
 

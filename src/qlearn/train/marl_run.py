@@ -114,7 +114,8 @@ class MarlRun(RunBase):
     def jax_env(self) -> Any:
         if "env" not in self._cache:
             if self.game is not None:
-                self._cache["env"] = CoopJaxEnv(self.game, self.algo, time_limit=self.config.get("episode_limit") or None)
+                limit = self.config.get("episode_limit") or None  # rnn on a game without a bound
+                self._cache["env"] = CoopJaxEnv(self.game, self.algo, time_limit=limit)
             elif self.env.startswith("jaxmarl:"):
                 self._cache["env"] = resolve_marl_env(self.env)
             else:
@@ -228,7 +229,8 @@ class MarlRun(RunBase):
         hits = int(np.sum(np.abs(values - best) < 1e-6))
         return ({"greedy_return": values.tolist(), "greedy_return_mean": float(values.mean()),
                  "optimal_return": best, "seeds_optimal": hits},
-                [f"Team return of the greedy joint policy ({self.greedy_return_method}): mean {values.mean():.4f} over seeds "
+                [f"Team return of the greedy joint policy ({self.greedy_return_method}): mean {values.mean():.4f} "
+                 "over seeds "
                  f"(optimum {best:.4f}, value iteration on the joint MDP); optimal in {hits} of {self.seeds} seeds."])
 
     def save(self, directory) -> None:
