@@ -58,6 +58,7 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
 
     import qlearn as ql
+    from qlearn.train.marl_run import evaluate_jax
 
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     random_run = ql.train(ENV, algo="idqn", steps=26 * args.episodes, seeds=1, seed=99,
@@ -78,6 +79,9 @@ def main(argv=None) -> dict:
         run = ql.train(ENV, algo=base, steps=args.steps, seeds=args.seeds, seed=0, **overrides)
         seconds = time.perf_counter() - t
         greedy = np.asarray(run.evaluate(episodes=args.episodes, seed=1234))  # (seeds, episodes)
+        # the same episodes cut after 25 steps, as this benchmark scored them before the
+        # evaluator played MPE's 26th step (docs/reproductions.md)
+        first_25 = np.asarray(evaluate_jax(run, args.episodes, seed=1234, max_steps=25))
         curves[algo] = window_means(np.asarray(run.episode_returns), 1000)
         result["learners"][algo] = {
             "algo": base, "hyperparameters": overrides or "defaults",
@@ -85,6 +89,7 @@ def main(argv=None) -> dict:
             "train_seconds": round(seconds, 1), "env_steps_per_second_per_seed": round(args.steps / seconds, 1),
             "greedy_mean_per_seed": [round(float(x), 3) for x in greedy.mean(axis=1)],
             "greedy_std_per_seed": [round(float(x), 3) for x in greedy.std(axis=1)],
+            "greedy_mean_per_seed_first_25_steps": [round(float(x), 3) for x in first_25.mean(axis=1)],
             "first_1000_training_episodes_mean": [round(float(x), 3) for x in curves[algo][:, 0]],
             "last_1000_training_episodes_mean": [round(float(x), 3) for x in curves[algo][:, -1]],
         }

@@ -15,6 +15,11 @@ class QLearnError(ValueError):
     """A user mistake, explained in one sentence."""
 
 
+class QLearnWarning(UserWarning):
+    """A run that goes on but is going wrong (e.g. values beyond any return the task can give),
+    explained in one sentence."""
+
+
 def unknown_name(kind: str, value: object, choices: Iterable[str]) -> QLearnError:
     """An error for an unknown name that suggests the closest known one."""
     choices = sorted(choices)

@@ -20,6 +20,8 @@ def test_host_loop_on_the_two_step_export(tmp_path):
     assert list(run.num_episodes) == [150, 150] and np.all(run.episode_lengths == 2)
     assert set(np.unique(run.episode_returns)) <= {0.0, 1.0, 7.0, 8.0}
     assert run.metrics[-1]["loss"] is not None and run.metrics[-1]["loss"] > 0
+    # only the second step pays, so the largest |reward| is the largest episode return
+    assert max(m["reward_abs_max"] for m in run.metrics) == np.nanmax(run.episode_returns)
     ev = run.evaluate(2)
     assert ev.shape == (2, 2) and set(np.unique(ev)) <= {0.0, 1.0, 7.0, 8.0}
     run.save(tmp_path / "r")

@@ -177,6 +177,7 @@ def test_rnn_agents_solve_cue_memory_and_mlp_agents_stay_at_the_memoryless_bound
     assert rnn_run.metrics[-1]["greedy_return_per_seed"] == [1.0] * SEEDS
     assert "exact" in rnn_run.greedy_return_method
     assert np.all(rnn_run.episode_lengths[rnn_run.episode_lengths >= 0] == 3)
+    assert [m["reward_abs_max"] for m in rnn_run.metrics] == [1.0] * (STEPS // CHUNK)  # the episode driver's too
     mlp = _trainer(agent="mlp").train().greedy_return()
     assert np.all(mlp <= 0.5) and np.sum(mlp == 0.5) >= SEEDS - 1  # 0 if the agents disagree
 

@@ -4,6 +4,8 @@ Every test uses the same algo, config and length, so one compiled program serves
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import numpy as np
 import pytest
@@ -130,3 +132,72 @@ def test_run_time_values_share_the_program_and_give_the_run_own_compile_gives(fi
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(shared.episode_returns, alone.episode_returns)
     assert not np.array_equal(_leaves(shared.params)[0], _leaves(finished.params)[0])
+
+
+class _MPEClock:
+    """A stand-in JAX env with MPE's clock (the step count is tested before it is incremented,
+    so an episode lasts max_steps + 1 steps), paying -1 per step, observed as two-step's state 0."""
+
+    max_steps = 5
+
+    def reset(self, key):
+        import jax.numpy as jnp
+
+        return jnp.zeros((), jnp.int32), jnp.zeros((2, 3)).at[:, 0].set(1.0), jnp.zeros((3,))
+
+    def step(self, key, t, actions):
+        import jax.numpy as jnp
+
+        obs = jnp.zeros((2, 3)).at[:, 0].set(1.0)
+        return t + 1, obs, jnp.zeros((3,)), jnp.float32(-1.0), jnp.zeros((), bool), t >= self.max_steps, obs, jnp.zeros(3)
+
+
+def test_jax_env_evaluation_plays_the_envs_last_step(finished):
+    """evaluate on a JaxMARL env plays all max_steps + 1 steps of an MPE episode (it once stopped
+    one short, leaving out the last step's reward) and nothing after the episode's end."""
+    from types import SimpleNamespace
+
+    from qlearn.train.marl_run import evaluate_jax
+
+    run = SimpleNamespace(jax_env=_MPEClock(), learner=finished.learner, params=finished.params)
+    np.testing.assert_array_equal(evaluate_jax(run, 2), np.full((3, 2), -6.0))
+    np.testing.assert_array_equal(evaluate_jax(run, 2, max_steps=4), np.full((3, 2), -4.0))
+
+
+def test_value_bound_warning_by_hand():
+    """|Q| ≤ R / (1 − γ) for rewards within ±R (R times the longest episode at γ = 1); a mean
+    Q_tot more than ten times that, or NaN, is a diverged TD iteration."""
+    from qlearn.train.marl import value_bound_warning
+
+    message = value_bound_warning("qmix", "qmix", [-5.0, 1.2e12], 1.53, 0.99, 26, 30000)
+    assert "1.2e+12 on seed 1 by env step 30000" in message and "|Q| ≤ 153 at gamma 0.99" in message
+    assert "mixer_weights='softmax'" in message
+    assert value_bound_warning("qmix", "qmix", [-5.0, -1500.0], 1.53, 0.99, 26, 1000) is None  # within 10 × 153
+    assert value_bound_warning("vdn", "vdn", [-1600.0], 1.53, 0.99, 26, 1000) is not None
+    assert value_bound_warning("vdn", "vdn", [200.0, 5.0], 1.0, [1.0, 0.5], 26, 10) is None  # 10 × 26; 10 × 2
+    message = value_bound_warning("vdn", "vdn", [5.0, 200.0], 1.0, [1.0, 0.5], 26, 10)
+    assert "on seed 1" in message and "|Q| ≤ 2 at gamma 0.5" in message and "learning_rate" in message
+    assert value_bound_warning("idqn", "none", [float("nan")], 1.0, 0.9, 5, 10) is not None
+
+
+def test_trainer_reports_its_largest_reward_and_warns_once_when_values_run_away(finished):
+    from qlearn.errors import QLearnWarning
+
+    # two-step pays only at its second step: the largest |reward| is the largest episode return
+    assert max(m["reward_abs_max"] for m in finished.metrics) == np.nanmax(finished.episode_returns) == 8.0
+    t = _trainer()
+    run = t._run
+
+    def inflated(*args):  # the same program, its Q_tot reported a million times larger
+        carry, summary = run(*args)
+        return carry, dict(summary, q_tot_mean=summary["q_tot_mean"] * 1e6)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", QLearnWarning)
+        t.run_chunk()  # the real values: no warning
+    t._run = inflated
+    with pytest.warns(QLearnWarning, match="its TD iteration has diverged"):
+        t.run_chunk()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", QLearnWarning)
+        t.run_chunk()  # once per run

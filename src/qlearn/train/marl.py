@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from qlearn.agents.marl.learner import Batch, LearnerState, MarlLearner, Problem
 from qlearn.envs.coop import CoopJaxEnv, CoopState
-from qlearn.errors import QLearnError, check_range
+from qlearn.errors import QLearnError, QLearnWarning, check_range
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.replay import uniform
 from qlearn.train.compile import cached, jit, options_key
@@ -92,7 +93,8 @@ def make_jax_driver(learner: MarlLearner, env: CoopJaxEnv, seed_axis: str = "vma
             ls, metrics, trained = train_step(learner_, cr.learner, buffer, k[2], step)
             done = jnp.logical_or(term, trunc)
             ret, n = cr.episode_return + reward, cr.episode_length + 1
-            out = dict(done=done, episode_return=ret, episode_length=n, trained=trained, **metrics)
+            out = dict(done=done, episode_return=ret, episode_length=n, trained=trained, reward_abs=jnp.abs(reward),
+                       **metrics)
             new = Carry(ls, buffer, env_state, obs, gs, jnp.where(done, 0.0, ret), jnp.where(done, 0, n))
             return new, out
 
@@ -114,6 +116,7 @@ def _vmapped(init_one, scan_one, seed_axis: str):
             "loss": jnp.sum(jnp.where(trained, outs["loss"], 0.0)) / count,
             "q_tot_mean": jnp.sum(jnp.where(trained, outs["q_tot_mean"], 0.0)) / count,
             "gradient_steps": jnp.sum(trained),
+            "reward_abs_max": jnp.max(outs["reward_abs"]),
             "finite": jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(carry.learner.params)])),
         }
         return carry, summary
@@ -147,6 +150,28 @@ def game_digest(game) -> str:
     if getattr(game, "observations", None) is not None:
         h.update(np.ascontiguousarray(game.observations).tobytes())
     return h.hexdigest()
+
+
+def value_bound_warning(algo: str, mixer: str, q_tot_mean, reward_abs_max: float, gamma, longest_episode: int,
+                        step: int) -> str | None:
+    """One sentence when some seed's mean Q_tot of the replayed actions (``q_tot_mean``, per seed)
+    is more than ten times any discounted return the task has shown: with every reward so far
+    within ``±reward_abs_max``, no return exceeds ``reward_abs_max / (1 − γ)`` (at γ = 1:
+    ``reward_abs_max`` times the longest episode). A value that far out means the TD iteration has
+    diverged (QMIX's mixer on MPE does: docs/algorithms/qmix.md); None otherwise."""
+    q, gamma = np.asarray(q_tot_mean, np.float64), np.broadcast_to(np.asarray(gamma, np.float64), np.shape(q_tot_mean))
+    horizon = np.where(gamma < 1, 1.0 / np.maximum(1.0 - gamma, 1e-12), max(int(longest_episode), 1))
+    bound = reward_abs_max * horizon
+    beyond = np.flatnonzero(~(np.abs(q) <= 10.0 * bound + 1e-6))  # NaN counts as beyond
+    if beyond.size == 0:
+        return None
+    i = int(beyond[np.argmax(np.abs(q[beyond]))])
+    hint = ("mixer_weights='softmax' with a lower gamma (0.9 learns on MPE simple spread)" if mixer == "qmix"
+            else "a lower learning_rate or gamma")
+    return (f"{algo}'s mean Q_tot of the replayed actions is {q[i]:.3g} on seed {i} by env step {step}, beyond "
+            f"ten times any discounted return of this task (every reward so far within ±{reward_abs_max:.3g}, so "
+            f"|Q| ≤ {bound[i]:.3g} at gamma {gamma[i]:g}): its TD iteration has diverged; try {hint} "
+            "(docs/algorithms/qmix.md).")
 
 
 def _float(x: Any) -> float | None:
@@ -188,6 +213,9 @@ class MarlTrainer:
         self._lengths: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
         self.wall_seconds = 0.0
         self.stopped = False
+        self._reward_abs_max = 0.0  # the largest |team reward| seen so far (value_bound_warning)
+        self._warned_divergence = False
+        self._longest = 0  # the longest episode so far (the horizon at gamma 1)
         init_keys, self.run_keys = derive_keys(self.seed, self.seeds)
         # the run-time hyperparameters are inputs of the programs, one value per seed, so a run
         # that changes only them compiles nothing (as the deep family: deep_setup)
@@ -276,6 +304,16 @@ class MarlTrainer:
             values = self._greedy_returns(self._params())
             metrics["greedy_return"] = _float(values.mean())
             metrics["greedy_return_per_seed"] = [float(v) for v in values]
+        self._reward_abs_max = max(self._reward_abs_max, float(np.max(summary["reward_abs_max"])))
+        metrics["reward_abs_max"] = _float(np.max(summary["reward_abs_max"]))
+        if not self._warned_divergence:
+            longest = max((int(per[-1].max()) for per in self._lengths if per and per[-1].size), default=self.step)
+            self._longest = max(self._longest, longest)
+            message = value_bound_warning(self.algo, self.config.mixer, summary["q_tot_mean"], self._reward_abs_max,
+                                          np.asarray(self.values["gamma"]), self._longest, self.step)
+            if message is not None:
+                self._warned_divergence = True
+                warnings.warn(message, QLearnWarning, stacklevel=2)
         self.metrics.append(metrics)
         if self.callback is not None and self.callback(self, metrics) is False:
             self.stopped = True

@@ -114,7 +114,8 @@ def make_episode_driver(learner: MarlLearner, env: Any, T: int, build):
             buffer = uniform.add(cr.buffer, jax.tree.map(lambda x: x[None], episode), valid=done)
             ls, metrics, trained = train_step(learner_, cr.learner, buffer, k[2], step)
             ret, n = cr.episode_return + reward, cr.episode_length + 1
-            out = dict(done=done, episode_return=ret, episode_length=n, trained=trained, **metrics)
+            out = dict(done=done, episode_return=ret, episode_length=n, trained=trained, reward_abs=jnp.abs(reward),
+                       **metrics)
             fresh = lambda now, new: jnp.where(done, new, now)  # noqa: E731  (a new episode starts)
             new = EpisodeCarry(ls, buffer, env_state, obs, gs, fresh(ret, 0.0), fresh(n, 0),
                                jax.tree.map(fresh, memory, start), jax.tree.map(fresh, episode, empty))

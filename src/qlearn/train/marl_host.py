@@ -315,7 +315,8 @@ class MarlHostDriver:
         agent, obs, gs = carry.agent, carry.obs.copy(), carry.gstate.copy()
         ret, n = carry.episode_return.copy(), carry.episode_length.copy()
         out = {k: np.zeros((self.seeds, length), dt) for k, dt in (("done", bool), ("episode_return", np.float32),
-               ("episode_length", np.int64), ("loss", np.float32), ("q_tot_mean", np.float32), ("trained", bool))}
+               ("episode_length", np.int64), ("loss", np.float32), ("q_tot_mean", np.float32), ("trained", bool),
+                                                    ("reward_abs", np.float32))}
         log = np.zeros((length, self.seeds, len(self.env.agents)), np.int32)
         for t in range(length):
             step = start_step + t
@@ -329,6 +330,7 @@ class MarlHostDriver:
             log[t] = actions
             reward, discount, next_obs, next_gs, dones, nobs, ngs = self._step_envs(actions, obs, gs, ret, n)
             out["done"][:, t], out["episode_return"][:, t], out["episode_length"][:, t] = dones, ret, n
+            out["reward_abs"][:, t] = np.abs(reward)
             ret[dones], n[dones] = 0.0, 0
             item = Batch(jnp.asarray(obs), jnp.asarray(gs), jnp.asarray(actions), jnp.asarray(reward),
                          jnp.asarray(discount), jnp.asarray(next_obs), jnp.asarray(next_gs))
@@ -345,7 +347,8 @@ class MarlHostDriver:
         summary = {"done": out["done"], "episode_return": out["episode_return"],
                    "episode_length": out["episode_length"],
                    "loss": (out["loss"] * out["trained"]).sum(1) / count,
-                   "q_tot_mean": (out["q_tot_mean"] * out["trained"]).sum(1) / count, "finite": finite}
+                   "q_tot_mean": (out["q_tot_mean"] * out["trained"]).sum(1) / count, "finite": finite,
+                   "reward_abs_max": out["reward_abs"].max(1)}
         return HostCarry(agent, obs, gs, ret, n), summary
 
     def action_log(self) -> np.ndarray:

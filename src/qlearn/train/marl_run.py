@@ -260,11 +260,14 @@ def run_from_checkpoint(meta: dict, arrays: dict) -> MarlRun:
 
 def evaluate_jax(run: MarlRun, episodes: int, seed: int | None = None, max_steps: int = 1000) -> np.ndarray:
     """Greedy team returns (seeds, episodes) on a JAX env without an oracle (JaxMARL): every
-    seed's agents act greedily for ``episodes`` episodes (each cut at ``max_steps`` or the env's
-    own limit), all in one jitted program."""
+    seed's agents act greedily for ``episodes`` episodes (each cut at ``max_steps`` steps or ended
+    by the env), all in one jitted program. A JaxMARL env with a ``max_steps`` ends its episodes
+    itself after ``max_steps + 1`` steps (MPE tests its step count before incrementing it), so that
+    many are played: one step fewer would leave out the last step's reward."""
     episodes = check_range("episodes", episodes, 1, integer=True)
     env, learner = run.jax_env, run.learner
-    horizon = int(min(max_steps, getattr(env, "max_steps", None) or max_steps))
+    own = getattr(env, "max_steps", None)
+    horizon = int(max_steps if own is None else min(max_steps, int(own) + 1))
 
     def episode(params, key):
         state, obs, _ = env.reset(key)
