@@ -38,3 +38,14 @@ def test_list_and_errors(cli):
     assert r.code == 2 and "hypernet_layers must be an integer in [1, 2], got 3" in r.err
     r = cli("train", "two-step", "--algo", "vdn", "--mixing-embed-dim", "4")
     assert r.code == 2 and "--mixing-embed-dim" in r.err
+
+
+def test_a_run_going_wrong_prints_one_warning_line(cli, monkeypatch):
+    """A QLearnWarning from the trainer (here a stand-in for the value-bound check) reaches the
+    CLI's user as one 'warning:' line on stderr, and the run still finishes."""
+    from qlearn.train import marl
+
+    monkeypatch.setattr(marl, "value_bound_warning", lambda *a: "qmix's values ran away.")
+    r = cli("train", "two-step", "--algo", "qmix", *FLAGS, "--out", "run")
+    assert r.code == 0, r.err
+    assert [line for line in r.err.splitlines() if "warning" in line.lower()] == ["warning: qmix's values ran away."]

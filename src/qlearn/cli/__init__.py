@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import warnings
 
 from qlearn.cli.evaluate import cmd_eval
 from qlearn.cli.listing import cmd_list
@@ -34,7 +35,7 @@ from qlearn.cli.plot import cmd_plot
 from qlearn.cli.solve import cmd_solve
 from qlearn.cli.sweep import cmd_sweep
 from qlearn.cli.train import cmd_train
-from qlearn.errors import QLearnError, unknown_name
+from qlearn.errors import QLearnError, QLearnWarning, unknown_name
 
 COMMANDS = {
     "train": "Train an agent (no arguments: Q-learning on the introduction's GridWorld).",
@@ -60,7 +61,24 @@ def overview() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; returns the exit status (the console script passes it to sys.exit)."""
+    """Run the CLI; returns the exit status (the console script passes it to sys.exit). A
+    :class:`~qlearn.errors.QLearnWarning` (a run going wrong) prints as one ``warning:`` line."""
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, QLearnWarning):
+            print(f"warning: {message}", file=sys.stderr if file is None else file)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    try:
+        return _main(argv)
+    finally:
+        warnings.showwarning = shown
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if not argv or argv[0] in ("-h", "--help", "help"):
