@@ -4,10 +4,11 @@
 
 The same env, budget and evaluation as benchmarks/jaxmarl_spread.py (all seeds in one jitted
 program; each seed's greedy policy over ``--episodes`` episodes with evaluation seed 1234), for
-two VDN variants: ``vdn`` (the defaults: the (64,) MLP, one gradient step on 32 transitions per
+VDN variants: ``vdn`` (the defaults: the (64,) MLP, one gradient step on 32 transitions per
 env step) and ``vdn_rnn`` (``agent="rnn"``: PyMARL's GRU of 64 over the action-observation
 history, trained as PyMARL does — one gradient step on 32 whole 26-step episodes per episode,
-``train_freq=26``, and the targets copied every 200 episodes, ``target_update_interval=5200``).
+``train_freq=26``, and the targets copied every 200 episodes, ``target_update_interval=5200``),
+and ``vdn_rnn_lambda``, the same with TD(λ) targets, ``td_lambda=0.6`` (pymarl2's λ).
 MPE's observations hold the landmarks' and the other agents' positions and the agent's
 velocity, so the task is nearly fully observed: this measures what the recurrent agent costs
 and whether it learns as well, not a memory benefit (cue-memory shows that:
@@ -30,6 +31,8 @@ ENV = "jaxmarl:MPE_simple_spread_v3"
 VARIANTS = {
     "vdn": {},
     "vdn_rnn": {"agent": "rnn", "train_freq": 26, "target_update_interval": 5200},
+    # pymarl2's TD(λ) targets over the replayed episode (its QMIX configs use λ = 0.6)
+    "vdn_rnn_lambda": {"agent": "rnn", "train_freq": 26, "target_update_interval": 5200, "td_lambda": 0.6},
 }
 
 
