@@ -178,6 +178,11 @@ def test_value_bound_warning_by_hand():
     message = value_bound_warning("vdn", "vdn", [5.0, 200.0], 1.0, [1.0, 0.5], 26, 10)
     assert "on seed 1" in message and "|Q| ≤ 2 at gamma 0.5" in message and "learning_rate" in message
     assert value_bound_warning("idqn", "none", [float("nan")], 1.0, 0.9, 5, 10) is not None
+    # no reward seen yet (a sparse task's first chunks): no scale, no warning, whatever the values
+    assert value_bound_warning("vdn", "vdn", [0.3, 50.0], 0.0, 0.99, 26, 2000) is None
+    # tiny rewards: freshly initialised values (|Q| ~ 1) are not a divergence; the limit is ≥ 10
+    assert value_bound_warning("vdn", "vdn", [0.8], 1e-3, 0.9, 26, 2000) is None
+    assert value_bound_warning("vdn", "vdn", [11.0], 1e-3, 0.9, 26, 2000) is not None
 
 
 def test_trainer_reports_its_largest_reward_and_warns_once_when_values_run_away(finished):

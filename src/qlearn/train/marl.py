@@ -158,11 +158,15 @@ def value_bound_warning(algo: str, mixer: str, q_tot_mean, reward_abs_max: float
     is more than ten times any discounted return the task has shown: with every reward so far
     within ``±reward_abs_max``, no return exceeds ``reward_abs_max / (1 − γ)`` (at γ = 1:
     ``reward_abs_max`` times the longest episode). A value that far out means the TD iteration has
-    diverged (QMIX's mixer on MPE does: docs/algorithms/qmix.md); None otherwise."""
+    diverged (QMIX's mixer on MPE does: docs/algorithms/qmix.md); None otherwise. Before any
+    nonzero reward there is no scale to judge by (None), and the limit is never below 10, so the
+    values of freshly initialised networks on a task of tiny rewards do not count as diverged."""
+    if not reward_abs_max > 0:
+        return None
     q, gamma = np.asarray(q_tot_mean, np.float64), np.broadcast_to(np.asarray(gamma, np.float64), np.shape(q_tot_mean))
     horizon = np.where(gamma < 1, 1.0 / np.maximum(1.0 - gamma, 1e-12), max(int(longest_episode), 1))
     bound = reward_abs_max * horizon
-    beyond = np.flatnonzero(~(np.abs(q) <= 10.0 * bound + 1e-6))  # NaN counts as beyond
+    beyond = np.flatnonzero(~(np.abs(q) <= 10.0 * np.maximum(bound, 1.0)))  # NaN counts as beyond
     if beyond.size == 0:
         return None
     i = int(beyond[np.argmax(np.abs(q[beyond]))])
