@@ -167,22 +167,25 @@ def test_jax_env_evaluation_plays_the_envs_last_step(finished):
 def test_value_bound_warning_by_hand():
     """|Q| ≤ R / (1 − γ) for rewards within ±R (R times the longest episode at γ = 1); a mean
     Q_tot more than ten times that, or NaN, is a diverged TD iteration."""
+    from qlearn.agents.marl.learner import QMIXConfig, VDNConfig
     from qlearn.train.marl import value_bound_warning
 
-    message = value_bound_warning("qmix", "qmix", [-5.0, 1.2e12], 1.53, 0.99, 26, 30000)
+    qmix, other = QMIXConfig.divergence_hint, VDNConfig.divergence_hint
+
+    message = value_bound_warning("qmix", qmix, [-5.0, 1.2e12], 1.53, 0.99, 26, 30000)
     assert "1.2e+12 on seed 1 by env step 30000" in message and "|Q| ≤ 153 at gamma 0.99" in message
     assert "mixer_weights='softmax'" in message
-    assert value_bound_warning("qmix", "qmix", [-5.0, -1500.0], 1.53, 0.99, 26, 1000) is None  # within 10 × 153
-    assert value_bound_warning("vdn", "vdn", [-1600.0], 1.53, 0.99, 26, 1000) is not None
-    assert value_bound_warning("vdn", "vdn", [200.0, 5.0], 1.0, [1.0, 0.5], 26, 10) is None  # 10 × 26; 10 × 2
-    message = value_bound_warning("vdn", "vdn", [5.0, 200.0], 1.0, [1.0, 0.5], 26, 10)
+    assert value_bound_warning("qmix", qmix, [-5.0, -1500.0], 1.53, 0.99, 26, 1000) is None  # within 10 × 153
+    assert value_bound_warning("vdn", other, [-1600.0], 1.53, 0.99, 26, 1000) is not None
+    assert value_bound_warning("vdn", other, [200.0, 5.0], 1.0, [1.0, 0.5], 26, 10) is None  # 10 × 26; 10 × 2
+    message = value_bound_warning("vdn", other, [5.0, 200.0], 1.0, [1.0, 0.5], 26, 10)
     assert "on seed 1" in message and "|Q| ≤ 2 at gamma 0.5" in message and "learning_rate" in message
-    assert value_bound_warning("idqn", "none", [float("nan")], 1.0, 0.9, 5, 10) is not None
+    assert value_bound_warning("idqn", other, [float("nan")], 1.0, 0.9, 5, 10) is not None
     # no reward seen yet (a sparse task's first chunks): no scale, no warning, whatever the values
-    assert value_bound_warning("vdn", "vdn", [0.3, 50.0], 0.0, 0.99, 26, 2000) is None
+    assert value_bound_warning("vdn", other, [0.3, 50.0], 0.0, 0.99, 26, 2000) is None
     # tiny rewards: freshly initialised values (|Q| ~ 1) are not a divergence; the limit is ≥ 10
-    assert value_bound_warning("vdn", "vdn", [0.8], 1e-3, 0.9, 26, 2000) is None
-    assert value_bound_warning("vdn", "vdn", [11.0], 1e-3, 0.9, 26, 2000) is not None
+    assert value_bound_warning("vdn", other, [0.8], 1e-3, 0.9, 26, 2000) is None
+    assert value_bound_warning("vdn", other, [11.0], 1e-3, 0.9, 26, 2000) is not None
 
 
 def test_trainer_reports_its_largest_reward_and_warns_once_when_values_run_away(finished):

@@ -152,13 +152,14 @@ def game_digest(game) -> str:
     return h.hexdigest()
 
 
-def value_bound_warning(algo: str, mixer: str, q_tot_mean, reward_abs_max: float, gamma, longest_episode: int,
+def value_bound_warning(algo: str, hint: str, q_tot_mean, reward_abs_max: float, gamma, longest_episode: int,
                         step: int) -> str | None:
     """One sentence when some seed's mean Q_tot of the replayed actions (``q_tot_mean``, per seed)
     is more than ten times any discounted return the task has shown: with every reward so far
     within ``±reward_abs_max``, no return exceeds ``reward_abs_max / (1 − γ)`` (at γ = 1:
     ``reward_abs_max`` times the longest episode). A value that far out means the TD iteration has
-    diverged (QMIX's mixer on MPE does: docs/algorithms/qmix.md); None otherwise. Before any
+    diverged (QMIX's mixer on MPE does: docs/algorithms/qmix.md); None otherwise. ``hint`` is what
+    to try (the config's ``divergence_hint``). Before any
     nonzero reward there is no scale to judge by (None), and the limit is never below 10, so the
     values of freshly initialised networks on a task of tiny rewards do not count as diverged."""
     if not reward_abs_max > 0:
@@ -170,8 +171,6 @@ def value_bound_warning(algo: str, mixer: str, q_tot_mean, reward_abs_max: float
     if beyond.size == 0:
         return None
     i = int(beyond[np.argmax(np.abs(q[beyond]))])
-    hint = ("mixer_weights='softmax' with a lower gamma (0.9 learns on MPE simple spread)" if mixer == "qmix"
-            else "a lower learning_rate or gamma")
     return (f"{algo}'s mean Q_tot of the replayed actions is {q[i]:.3g} on seed {i} by env step {step}, beyond "
             f"ten times any discounted return of this task (every reward so far within ±{reward_abs_max:.3g}, so "
             f"|Q| ≤ {bound[i]:.3g} at gamma {gamma[i]:g}): its TD iteration has diverged; try {hint} "
@@ -313,7 +312,7 @@ class MarlTrainer:
         if not self._warned_divergence:
             longest = max((int(per[-1].max()) for per in self._lengths if per and per[-1].size), default=self.step)
             self._longest = max(self._longest, longest)
-            message = value_bound_warning(self.algo, self.config.mixer, summary["q_tot_mean"], self._reward_abs_max,
+            message = value_bound_warning(self.algo, self.config.divergence_hint, summary["q_tot_mean"], self._reward_abs_max,
                                           np.asarray(self.values["gamma"]), self._longest, self.step)
             if message is not None:
                 self._warned_divergence = True

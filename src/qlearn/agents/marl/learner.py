@@ -90,6 +90,8 @@ class MarlConfig:
 
     mixer: ClassVar[str] = "none"
     default_env: ClassVar[str] = "two-step"
+    # what the trainer's value-bound warning suggests (train.marl.value_bound_warning)
+    divergence_hint: ClassVar[str] = "a lower learning_rate or gamma"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", check_net_arch(self.net_arch))
@@ -144,6 +146,7 @@ class QMIXConfig(MarlConfig):
         "each hidden unit a softmax-weighted sum of the agents' values (times n), the output a softmax-weighted mean."))
 
     mixer: ClassVar[str] = "qmix"
+    divergence_hint: ClassVar[str] = "mixer_weights='softmax' with a lower gamma (0.9 learns on MPE simple spread)"
 
     def __post_init__(self) -> None:
         super().__post_init__()
