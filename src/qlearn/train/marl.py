@@ -216,9 +216,7 @@ class MarlTrainer:
         self._lengths: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
         self.wall_seconds = 0.0
         self.stopped = False
-        self._reward_abs_max = 0.0  # the largest |team reward| seen so far (value_bound_warning)
-        self._warned_divergence = False
-        self._longest = 0  # the longest episode so far (the horizon at gamma 1)
+        self._warned_divergence = False  # value_bound_warning: once per trainer
         init_keys, self.run_keys = derive_keys(self.seed, self.seeds)
         # the run-time hyperparameters are inputs of the programs, one value per seed, so a run
         # that changes only them compiles nothing (as the deep family: deep_setup)
@@ -307,17 +305,17 @@ class MarlTrainer:
             values = self._greedy_returns(self._params())
             metrics["greedy_return"] = _float(values.mean())
             metrics["greedy_return_per_seed"] = [float(v) for v in values]
-        self._reward_abs_max = max(self._reward_abs_max, float(np.max(summary["reward_abs_max"])))
         metrics["reward_abs_max"] = _float(np.max(summary["reward_abs_max"]))
+        self.metrics.append(metrics)
         if not self._warned_divergence:
-            longest = max((int(per[-1].max()) for per in self._lengths if per and per[-1].size), default=self.step)
-            self._longest = max(self._longest, longest)
-            message = value_bound_warning(self.algo, self.config.divergence_hint, summary["q_tot_mean"], self._reward_abs_max,
-                                          np.asarray(self.values["gamma"]), self._longest, self.step)
+            # the scale from the whole run so far (metrics and episodes survive a checkpoint)
+            reward = max((m.get("reward_abs_max") or 0.0 for m in self.metrics), default=0.0)
+            longest = max((int(x.max()) for per in self._lengths for x in per if x.size), default=self.step)
+            message = value_bound_warning(self.algo, self.config.divergence_hint, summary["q_tot_mean"], reward,
+                                          np.asarray(self.values["gamma"]), longest, self.step)
             if message is not None:
                 self._warned_divergence = True
                 warnings.warn(message, QLearnWarning, stacklevel=2)
-        self.metrics.append(metrics)
         if self.callback is not None and self.callback(self, metrics) is False:
             self.stopped = True
         return metrics
