@@ -79,14 +79,14 @@ def hyperparameters(algo: str, steps: int) -> dict:
 
 
 def run_pair(game: str, algo: str, steps: int, seeds: int, eval_every: int, episodes: int, record: dict,
-             save) -> None:
+             save, seed: int = 0) -> None:
     from qlearn.train.deep import DeepTrainer, evaluate_deep
 
     hp = hyperparameters(algo, steps)
     t0 = time.perf_counter()
-    trainer = DeepTrainer(f"{game}-MinAtar", algo, steps=steps, seeds=seeds, seed=0, chunk_steps=eval_every, **hp)
+    trainer = DeepTrainer(f"{game}-MinAtar", algo, steps=steps, seeds=seeds, seed=seed, chunk_steps=eval_every, **hp)
     setup = time.perf_counter() - t0
-    record.update(game=game, algo=algo, steps=steps, seeds=seeds, hyperparameters={k: list(v) if isinstance(v, tuple)
+    record.update(game=game, algo=algo, steps=steps, seeds=seeds, seed=seed, hyperparameters={k: list(v) if isinstance(v, tuple)
                   else v for k, v in hp.items()}, setup_seconds=setup, evals=[])
     train_seconds = setup
     while not trainer.done:
@@ -228,6 +228,30 @@ def plot(out: dict, path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def merge_runs(runs: list[dict]) -> list[dict]:
+    """Runs of one game and algo with the same steps, hyperparameters and evaluation steps, from
+    different ``--seed`` values, become one run whose seeds are all of theirs (per-seed lists
+    concatenated; seconds and rates are the first run's, as its program ran them alone)."""
+    merged: list[dict] = []
+    for r in runs:
+        key = (r["game"], r["algo"], r["steps"], json.dumps(r["hyperparameters"], sort_keys=True),
+               [e["step"] for e in r["evals"]])
+        for m in merged:
+            if m["_key"] == key and r.get("seed", 0) not in m["seed_list"]:
+                m["seeds"] += r["seeds"]
+                m["seed_list"].append(r.get("seed", 0))
+                for e, f in zip(m["evals"], r["evals"]):
+                    e["greedy_per_seed"] = e["greedy_per_seed"] + f["greedy_per_seed"]
+                    e["training_return_per_seed"] = (e["training_return_per_seed"] or []) + (f["training_return_per_seed"] or [])
+                break
+        else:
+            merged.append(dict(r, _key=key, seed_list=[r.get("seed", 0)],
+                               evals=[dict(e) for e in r["evals"]]))
+    for m in merged:
+        del m["_key"]
+    return merged
+
+
 def mean_se(values) -> tuple[float, float]:
     v = np.asarray(values, float)
     return float(v.mean()), float(v.std(ddof=1) / np.sqrt(v.size)) if v.size > 1 else 0.0
@@ -274,6 +298,9 @@ def main() -> None:
     ap.add_argument("--dqn-seeds", type=int, default=None, help="seeds for DQN (default: --seeds)")
     ap.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps / 15; DQN with --dqn-steps: dqn-steps / 10)")
     ap.add_argument("--eval-episodes", type=int, default=32)
+    ap.add_argument("--seed", type=int, default=0,
+                    help="the run's seed: its seeds are split(PRNGKey(seed), K); another --seed adds independent seeds "
+                         "to a saved run (--plot merges runs of the same game, algo and settings)")
     ap.add_argument("--split", action="store_true", help="also time env steps / acting / learning apart (one seed)")
     ap.add_argument("--out", default=str(ROOT / "results" / "minatar.json"))
     ap.add_argument("--plot", nargs="+", metavar="JSON",
@@ -282,7 +309,7 @@ def main() -> None:
     path = Path(args.out)
     if args.plot:
         saved = [json.loads(Path(f).read_text()) for f in args.plot]
-        out = dict(saved[0], runs=[r for o in saved for r in o["runs"]])
+        out = dict(saved[0], runs=merge_runs([r for o in saved for r in o["runs"]]))
         plot(out, Path(args.plot[0]).with_suffix(".png"))
         print(table(out))
         return
@@ -318,7 +345,7 @@ def main() -> None:
             record: dict = {}
             out["runs"].append(record)
             seeds = args.dqn_seeds if algo == "dqn" and args.dqn_seeds else args.seeds
-            run_pair(game, algo, steps, seeds, every, args.eval_episodes, record, save)
+            run_pair(game, algo, steps, seeds, every, args.eval_episodes, record, save, seed=args.seed)
     save()
     plot(out, path.with_suffix(".png"))
     print(table(out))
