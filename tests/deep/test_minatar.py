@@ -69,3 +69,41 @@ def test_pqn_learns_breakout_at_one_million_steps():
     greedy = evaluate_deep(trainer.result(), 32).mean(axis=1)
     assert (greedy >= 15).sum() >= 3, greedy
     assert greedy.mean() >= 15, greedy
+
+
+def _bench_minatar():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "minatar.py"
+    spec = importlib.util.spec_from_file_location("bench_minatar", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_benchmark_merges_runs_that_differ_only_in_seed():
+    """``minatar.py --plot`` joins a ``--seed 1`` run to the saved ``--seed 0`` one of the same
+    game, algo and settings (per-seed lists in order), and keeps apart what differs."""
+    merge = _bench_minatar().merge_runs
+
+    def run(seed, greedy, steps=100, lr=1e-3):
+        return {"game": "Breakout", "algo": "dqn", "steps": steps, "seeds": len(greedy), "seed": seed,
+                "hyperparameters": {"learning_rate": lr},
+                "evals": [{"step": 50, "greedy_per_seed": [g - 1 for g in greedy],
+                           "training_return_per_seed": [0.5] * len(greedy)},
+                          {"step": 100, "greedy_per_seed": list(greedy),
+                           "training_return_per_seed": [1.0] * len(greedy)}]}
+
+    first, second = run(0, [3.0, 4.0]), run(1, [5.0])
+    merged = merge([first, second])
+    assert len(merged) == 1
+    m = merged[0]
+    assert m["seeds"] == 3 and m["seed_list"] == [0, 1]
+    assert m["evals"][1]["greedy_per_seed"] == [3.0, 4.0, 5.0]
+    assert m["evals"][0]["greedy_per_seed"] == [2.0, 3.0, 4.0]
+    assert m["evals"][1]["training_return_per_seed"] == [1.0, 1.0, 1.0]
+    assert first["evals"][1]["greedy_per_seed"] == [3.0, 4.0]  # the inputs are not changed
+    assert len(merge([first, run(0, [9.0])])) == 2  # the same seed twice is not more seeds
+    assert len(merge([first, run(1, [5.0], lr=2e-3)])) == 2
+    assert len(merge([first, run(1, [5.0], steps=200)])) == 2
