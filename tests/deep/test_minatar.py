@@ -11,6 +11,8 @@ import qlearn as ql
 from qlearn.agents.deep.pqn import PQNConfig, make_network
 from qlearn.train.deep_setup import resolve_env
 
+import benchmark_scripts
+
 # (channels, actions) of gymnax's MinAtar games (its minimal action sets)
 GAMES = {"Breakout-MinAtar": (4, 3), "Asterix-MinAtar": (4, 5), "Freeway-MinAtar": (7, 3),
          "SpaceInvaders-MinAtar": (6, 4)}
@@ -71,21 +73,10 @@ def test_pqn_learns_breakout_at_one_million_steps():
     assert greedy.mean() >= 15, greedy
 
 
-def _bench_minatar():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "minatar.py"
-    spec = importlib.util.spec_from_file_location("bench_minatar", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_benchmark_merges_runs_that_differ_only_in_seed():
     """``minatar.py --plot`` joins a ``--seed 1`` run to the saved ``--seed 0`` one of the same
     game, algo and settings (per-seed lists in order), and keeps apart what differs."""
-    merge = _bench_minatar().merge_runs
+    merge = benchmark_scripts.load("minatar").merge_runs
 
     def run(seed, greedy, steps=100, lr=1e-3):
         return {"game": "Breakout", "algo": "dqn", "steps": steps, "seeds": len(greedy), "seed": seed,

@@ -1,9 +1,6 @@
 """The hand-built soccer player (Littman 1994's third opponent, rules ours): its moves by hand,
 and its exact win rates with Littman's test protocol (draw w.p. 0.1 per step)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -12,16 +9,14 @@ from qlearn.envs.games.soccer import hand_built_policy, soccer_states
 from qlearn.errors import QLearnError
 from qlearn.planning.games import shapley
 
-ROOT = Path(__file__).resolve().parents[2]
+import benchmark_scripts
+
 N, S, E, W, STAND = range(5)
 IDX = {s: i for i, s in enumerate(soccer_states())}
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_soccer", ROOT / "benchmarks" / "soccer_minimax_q.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("soccer_minimax_q")
 
 
 def _move(policy, a_cell, b_cell, ball):

@@ -13,6 +13,8 @@ from qlearn.envs.hdqn_chain import LEFT, RIGHT, chain_state
 from qlearn.errors import QLearnError
 from qlearn.planning.goals import goal_greedy_value
 
+import benchmark_scripts
+
 S1, S2, S3, S5, S6 = 0, 1, 2, 4, 5  # positions
 
 
@@ -163,14 +165,7 @@ def test_h_q_learns_the_optimum_where_flat_q_learning_does_not():
 
 
 def chain_benchmark():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "hdqn_chain.py"
-    spec = importlib.util.spec_from_file_location("bench_hdqn_chain", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    return bench
+    return benchmark_scripts.load("hdqn_chain")
 
 
 def test_optimal_policy_visits_by_hand():

@@ -17,24 +17,20 @@ the slow one trains 500 runs of all three algorithms.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import qlearn as ql
 
-ROOT = Path(__file__).resolve().parents[2]
+import benchmark_scripts
+
 REFERENCE_SLACK = 1.5  # the book's values are read off a figure and rounded (see above)
 SE_FACTOR = 4.0
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_cliff_walking", ROOT / "benchmarks" / "cliff_walking.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("cliff_walking")
 
 
 bench = _bench()

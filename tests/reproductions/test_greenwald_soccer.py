@@ -13,8 +13,6 @@ Full budget (1M steps, every learner): ``benchmarks/results/greenwald_soccer.jso
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,15 +20,13 @@ import pytest
 import qlearn as ql
 from qlearn.planning.equilibria import minimax
 
-ROOT = Path(__file__).resolve().parents[2]
+import benchmark_scripts
+
 SHAPLEY_VALUE_S = -26.9103
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_greenwald", ROOT / "benchmarks" / "greenwald_soccer.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("greenwald_soccer")
 
 
 @pytest.fixture(scope="module")

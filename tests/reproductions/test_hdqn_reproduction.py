@@ -8,6 +8,8 @@ import pytest
 
 import qlearn as ql
 
+import benchmark_scripts
+
 pytestmark = pytest.mark.slow
 
 
@@ -25,13 +27,7 @@ def test_h_q_on_the_decision_process_reaches_the_optimum_flat_q_stays_at_001():
 
 def test_deep_h_dqn_opens_the_door_dqn_takes_the_exit():
     """2 seeds, 100k steps, the benchmark's shared settings (benchmarks/hdqn_keydoor.py)."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "hdqn_keydoor.py"
-    spec = importlib.util.spec_from_file_location("hdqn_keydoor", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = benchmark_scripts.load("hdqn_keydoor")
     env = bench.KeyDoorJax()
     optimum = ql.solve(env.to_mdp(), gamma=bench.GAMMA).value
     h = bench.curve("h-dqn", 100_000, 2, 10_000, env)

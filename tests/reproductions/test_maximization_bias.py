@@ -30,21 +30,16 @@ fair tie-break gives 50% left: ± 4·sqrt(0.25/1000) ≈ 0.063.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+import benchmark_scripts
+
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_maximization_bias",
-                                                  ROOT / "benchmarks" / "maximization_bias.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("maximization_bias")
 
 
 bench = _bench()

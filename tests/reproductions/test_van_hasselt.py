@@ -14,21 +14,17 @@ more of those) and 300 roulette trials; the slow one uses 10,000 grid runs, as t
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+import benchmark_scripts
+
 EXACT = 5 * 0.95 ** 4 - sum(0.95 ** k for k in range(4))
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_van_hasselt", ROOT / "benchmarks" / "van_hasselt.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_scripts.load("van_hasselt")
 
 
 bench = _bench()
