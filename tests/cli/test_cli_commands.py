@@ -114,7 +114,7 @@ def test_solve_prints_v_q_and_policy(cli):
 
 
 def test_solve_own_grid_and_plot(cli):
-    r = cli("solve", "--grid", "0,0,1;0,0,0", "--walls", "0,1", "--gamma", "0.9", "--json", "--plot", "grid.png")
+    r = cli("solve", "--layout", "0,0,1;0,0,0", "--walls", "0,1", "--gamma", "0.9", "--json", "--plot", "grid.png")
     data = r.json()
     # Around the wall: down, right, right, up — reward 1 on the fourth step: γ³.
     assert data["optimal_value"] == pytest.approx(0.9**3)
@@ -170,7 +170,7 @@ def test_flags_reach_the_trainer(cli):
 
 def test_own_grid_from_a_file(cli, tmp_path):
     Path("my.grid").write_text("# my world\n0 0 0\n0 -1 1\n")
-    r = cli("train", "--grid", "my.grid", "--episodes", "30", "--seeds", "1", "--json", "--out", "g")
+    r = cli("train", "--layout", "my.grid", "--episodes", "30", "--seeds", "1", "--json", "--out", "g")
     assert r.code == 0, r.err
     data = r.json()
     assert data["env"] == "grid" and data["optimal_value"] == pytest.approx(0.9**2)  # right, right, down: reward 1 on the third step

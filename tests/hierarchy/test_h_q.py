@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import qlearn as ql
-from qlearn.agents.tabular.base import Clock, Draws, LearnerState, Problem, Step, make_config
+from qlearn.agents.registry import make_config
+from qlearn.agents.tabular.base import Clock, Draws, LearnerState, Problem, Step
 from qlearn.agents.tabular.h_q import HQ, HQConfig
 from qlearn.envs.hdqn_chain import LEFT, RIGHT, chain_state
 from qlearn.errors import QLearnError
@@ -39,7 +40,7 @@ def test_chain_dynamics_and_the_exact_optimum():
 def learner(**hp):
     env = ql.make("hdqn-chain")
     mdp = env.to_mdp()
-    config = make_config(HQConfig, {"alpha": 0.5, "gamma": 0.9, **hp})
+    config = make_config("h-q", {"alpha": 0.5, "gamma": 0.9, **hp})
     hq = HQ(config, Problem(12, 2, None, 0, 1000, env=env, mdp=mdp))
     return hq, {k: jnp.asarray(v) for k, v in hq.hyper().items()}
 

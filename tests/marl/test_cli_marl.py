@@ -49,3 +49,21 @@ def test_a_run_going_wrong_prints_one_warning_line(cli, monkeypatch):
     r = cli("train", "two-step", "--algo", "qmix", *FLAGS, "--out", "run")
     assert r.code == 0, r.err
     assert [line for line in r.err.splitlines() if "warning" in line.lower()] == ["warning: qmix's values ran away."]
+
+
+def test_eval_samples_a_pettingzoo_run(cli):
+    """``qlearn eval`` on a run without an exact oracle (a PettingZoo env) samples its greedy
+    joint policy (it used to print nothing: the games' exact shortcut caught every marl run)."""
+    r = cli("train", "pettingzoo:two-step", "--algo", "vdn", *FLAGS, "--out", "run")
+    assert r.code == 0, r.err
+    ev = cli("eval", "run", "--episodes", "5", "--json")
+    assert ev.code == 0, ev.err
+    data = ev.json()
+    run = ql.load("run")
+    assert data["mode"] == "sampled" and data["episodes"] == 5
+    assert data["return_mean_per_seed"] == run.evaluate(5).tolist()
+    assert set(run.evaluate_episodes(5).ravel()) <= {0.0, 1.0, 7.0, 8.0}  # the two-step game's payoffs
+    text = cli("eval", "run", "--episodes", "5").out
+    assert "Greedy policy over 5 episodes per seed: mean return" in text
+    exact = cli("eval", "run", "--exact")
+    assert exact.code == 2 and "has none" in exact.err and exact.err.strip().count("\n") == 0

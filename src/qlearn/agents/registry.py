@@ -54,6 +54,9 @@ class Family:
     # CLI calls it before writing any file, so a bad name fails first); None: the finite envs' make
     check: str | None = None  # "module:function(algo, config, env)" raising QLearnError when the algo
     # cannot act in that resolved env (the CLI calls it before writing any file); None: no check
+    sweep_batching: str | None = None  # how a sweep runs several configs of this family in one
+    # program (qlearn.sweeps.runner): "tabular" (their seeds side by side in one tabular chunk),
+    # "deep" (one deep program or host loop per group of equal shapes); None: one trainer each
 
     def resolve_env(self, env: Any) -> Any:
         if self.resolve is None:
@@ -104,17 +107,38 @@ _ALGOS: dict[str, AlgoEntry] = {}
 _FAMILIES: dict[str, Family] = {}
 
 
+ENTRY_POINT_GROUP = "qlearn.algorithms"
+
+
+def _origin(obj: Any) -> str:
+    return f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', type(obj).__name__)}"
+
+
 def register_family(family: Family) -> Family:
+    """Add a family; one sentence if another family already has its name."""
+    known = _FAMILIES.get(family.name)
+    if known is not None and known != family:
+        raise QLearnError(f"family name '{family.name}' is already registered (trainer {known.trainer}); "
+                          "choose another name.")
     _FAMILIES[family.name] = family
     return family
 
 
 def register_algo(name: str, config_cls: type, description: str, family: Family, learner: Any,
                   finite_twin: str | None = None) -> None:
-    """``finite_twin``: the name of the same method in the tabular family, run instead of this one
-    when the env is finite (:func:`algo_for_env`), as h-DQN's tabular form on its paper's chain."""
-    if family.name not in _FAMILIES:
-        register_family(family)
+    """Add an algorithm: ``qlearn.train``, ``qlearn list`` and ``qlearn train --algo`` find it by
+    ``name``. One sentence if another algorithm already has the name (registering the same
+    Config and learner again, as a re-imported module does, is allowed). ``finite_twin``: the
+    name of the same method in the tabular family, run instead of this one when the env is
+    finite (:func:`algo_for_env`), as h-DQN's tabular form on its paper's chain."""
+    if not isinstance(name, str) or not name:
+        raise QLearnError(f"an algorithm's name must be a non-empty string, got {name!r}.")
+    known = _ALGOS.get(name)
+    if known is not None and (_origin(known.config_cls), _origin(known.learner)) != (_origin(config_cls),
+                                                                                  _origin(learner)):
+        raise QLearnError(f"algorithm name '{name}' is already registered (by {_origin(known.learner)}); "
+                          "choose another name.")
+    register_family(family)
     _ALGOS[name] = AlgoEntry(name, config_cls, description, family, learner, finite_twin)
 
 
@@ -136,12 +160,42 @@ def algo_for_env(name: Any, env: Any) -> AlgoEntry:
     return get_algo(entry.finite_twin) if finite else entry
 
 
+_loaded = False
+
+
 def _load_builtins() -> None:
+    """The built-in algorithms, then every installed package's entry points in the group
+    ``qlearn.algorithms`` (once per process): an entry point names a module whose import
+    registers its algorithms (``my_pkg.algos``), or a function that does (``my_pkg:register``).
+    A plugin that fails to load is a :class:`~qlearn.errors.QLearnWarning` naming it, not a
+    failure of qlearn."""
+    global _loaded
+    if _loaded:
+        return
     import qlearn.agents.tabular  # noqa: F401  (first: families are listed in registration order)
     import qlearn.agents.deep  # noqa: F401
     import qlearn.agents.multi  # noqa: F401
     import qlearn.agents.marl  # noqa: F401
     import qlearn.distributed  # noqa: F401
+
+    _loaded = True  # before the plugins: one that calls get_algo while it loads finds the built-ins
+    _load_plugins()
+
+
+def _load_plugins() -> None:
+    import warnings
+    from importlib.metadata import entry_points
+
+    from qlearn.errors import QLearnWarning
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            loaded = ep.load()
+            if callable(loaded):
+                loaded()
+        except Exception as e:  # a third party's bug must not stop qlearn: say which plugin, and why
+            warnings.warn(f"the qlearn plugin '{ep.name}' ({ep.value}) did not load: {type(e).__name__}: {e}",
+                          QLearnWarning, stacklevel=2)
 
 
 def list_algos() -> list[AlgoEntry]:
@@ -170,6 +224,21 @@ def get_family(name: Any) -> Family:
     if family is None:
         raise QLearnError(f"checkpoint is of unknown kind {name!r}; this qlearn knows {', '.join(_FAMILIES)}.")
     return family
+
+
+def make_config(algo: str, hyperparameters: dict) -> Any:
+    """``algo``'s registered Config from keyword hyperparameters: an unknown key is one sentence
+    naming the algorithm and the closest known key; a list given for a tuple field (``net_arch``
+    read back from JSON) becomes a tuple."""
+    from dataclasses import fields
+
+    cls = get_algo(algo).config_cls
+    names = {f.name for f in fields(cls)}
+    for key in hyperparameters:
+        if key not in names:
+            raise unknown_name(f"hyperparameter of {algo}", key, names)
+    hp = {k: tuple(v) if isinstance(v, list) and k == "net_arch" else v for k, v in hyperparameters.items()}
+    return cls(**hp)
 
 
 def with_preset(algo: str, config_cls: type, preset: str | None, hp: dict) -> dict:

@@ -8,8 +8,6 @@ import numpy as np
 
 from qlearn.cli.output import Output, simple_parser
 from qlearn.cli.results import load_run
-from qlearn.errors import QLearnError
-from qlearn.planning.compare import exact_values
 
 
 def cmd_eval(argv: list[str]) -> int:
@@ -23,31 +21,22 @@ def cmd_eval(argv: list[str]) -> int:
 
     check_range("--episodes", args.episodes, 1, None, integer=True)
     run = load_run(args.dir)
-    result: dict[str, Any] = {"run_dir": args.dir, "algo": getattr(run, "algo", None)}
-    if hasattr(run, "summary_extra"):  # a run that evaluates itself exactly (games: exploitability)
-        extra, lines = run.summary_extra()
-        result.update(extra, mode="exact")
-        for line in lines:
-            out.print(line)
-        out.result(result)
-        return 0
+    result: dict[str, Any] = {"run_dir": args.dir, "algo": run.algo, "family": run.kind}
+    extra, lines = run.summary_extra()  # what the family adds: the optimum, exploitability, the joint optimum
     if args.exact:
-        mdp = getattr(run, "mdp", None)
-        if mdp is None:
-            raise QLearnError(f"--exact needs a finite environment; the run in '{args.dir}' has none.")
-        gamma = float(run.config["gamma"])
-        exact = exact_values(mdp, np.asarray(run.greedy_policy()), gamma, values=run.evaluate(exact=True, gamma=gamma))
-        result.update({k: v for k, v in exact.items() if k != "solution"})
-        result["mode"] = "exact"
+        values = run.evaluate(exact=True)  # one sentence where the run's env has no model
+        gamma = run.discount()
+        result.update({"mode": "exact", "gamma": gamma, "greedy_value": [float(v) for v in values],
+                       "greedy_value_mean": float(np.mean(values))})
         out.print(f"Exact value of the greedy policy from the start (γ = {gamma:g}):")
-        for i, v in enumerate(exact["greedy_value"]):
+        for i, v in enumerate(values):
             out.print(f"  seed {i:>3}: {v:.6f}")
-        out.print(f"Optimal: {exact['optimal_value']:.6f}; optimal in {exact['seeds_optimal']} of "
-                  f"{len(exact['greedy_value'])} seeds.")
+        if "optimal_value" in extra:  # a single-agent finite MDP: its optimum by value iteration
+            out.print(f"Optimal: {extra['optimal_value']:.6f}; optimal in {extra['seeds_optimal']} of "
+                      f"{len(values)} seeds.")
     else:
-        import qlearn as ql
-
-        per_seed = _per_seed_returns(ql.evaluate(run, episodes=args.episodes))
+        returns = run.evaluate_episodes(args.episodes)
+        per_seed = np.nanmean(returns, axis=1)
         result["mode"] = "sampled"
         result["episodes"] = args.episodes
         result["return_mean_per_seed"] = [float(x) for x in per_seed]
@@ -55,11 +44,9 @@ def cmd_eval(argv: list[str]) -> int:
         result["return_std"] = float(np.std(per_seed))
         out.print(f"Greedy policy over {args.episodes} episodes per seed: mean return {result['return_mean']:.4f} "
                   f"(± {result['return_std']:.4f} across {len(per_seed)} seed{'s' * (len(per_seed) > 1)})")
+    for key, value in extra.items():
+        result.setdefault(key, value)
+    for line in lines:
+        out.print(line)
     out.result(result)
     return 0
-
-
-def _per_seed_returns(evaluation: Any) -> np.ndarray:
-    """Mean return per seed from ``qlearn.evaluate``: (seeds,) for tabular runs, (seeds, episodes) for deep."""
-    arr = np.asarray(evaluation, dtype=float)
-    return arr if arr.ndim <= 1 else np.nanmean(arr.reshape(arr.shape[0], -1), axis=1)

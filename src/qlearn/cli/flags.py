@@ -4,7 +4,7 @@ One ``--field-name`` per field of ``get_algo(name).config_cls`` (help = ``metada
 default shown from the field). Text is converted by the field's declared type (``float``, ``int``,
 ``tuple[int, ...]`` as ``256,256``, ``bool`` as ``--x/--no-x``); fields typed ``Any`` (numbers or
 schedules) pass text through for the Config to parse, so every value is validated in one place,
-the Config's ``__post_init__``. ``--grid`` / ``--start`` / ``--walls`` / ``--env-arg`` become
+the Config's ``__post_init__``. ``--layout`` / ``--start`` / ``--walls`` / ``--env-arg`` become
 keyword arguments of ``qlearn.make`` (:func:`build_env`).
 """
 
@@ -33,7 +33,7 @@ def flag_name(field_name: str) -> str:
 
 
 RESERVED = {"env", "algo", "steps", "episodes", "seeds", "seed", "out", "json", "quiet", "resume",
-            "tensorboard", "grid", "start", "walls", "env_arg", "checkpoint_every", "no_plots", "help"}
+            "tensorboard", "layout", "grid", "start", "walls", "env_arg", "checkpoint_every", "no_plots", "help"}
 
 
 def _default_text(f: dataclasses.Field) -> str:
@@ -186,12 +186,12 @@ def _parse_env_args(items: list[str]) -> dict[str, Any]:
 
 
 def grid_text(value: str) -> str:
-    """``--grid`` is either the grid itself (``"0,0,0,1;0,-1,0,0"``) or a file holding it."""
+    """``--layout`` is either the grid itself (``"0,0,0,1;0,-1,0,0"``) or a file holding it."""
     path = Path(value)
     looks_like_grid = any(ch in value for ch in ",;\n") or value.strip().lstrip("-").replace(".", "").isdigit()
     if not looks_like_grid:
         if not path.is_file():
-            raise QLearnError(f"--grid '{value}' is neither a grid like '0,0,0,1;0,-1,0,0' nor an existing file.")
+            raise QLearnError(f"--layout '{value}' is neither a grid like '0,0,0,1;0,-1,0,0' nor an existing file.")
         try:
             return path.read_text()
         except (OSError, UnicodeDecodeError) as e:
@@ -209,10 +209,10 @@ def build_env(args: argparse.Namespace) -> tuple[Any, str]:
         env_kwargs["start"] = cells[0] if len(cells) == 1 else cells
     if getattr(args, "walls", None):
         env_kwargs["walls"] = _parse_cells("--walls", args.walls)
-    if getattr(args, "grid", None) is not None:
+    if getattr(args, "layout", None) is not None:
         if args.env not in (None, DEFAULT_ENV):
-            raise QLearnError(f"--grid describes a grid world; it cannot be combined with env '{args.env}'.")
-        env_kwargs["grid"] = grid_text(args.grid)
+            raise QLearnError(f"--layout describes a grid world; it cannot be combined with env '{args.env}'.")
+        env_kwargs["grid"] = grid_text(args.layout)
         return ql.make("gridworld", **env_kwargs), "grid"
     name = args.env or DEFAULT_ENV
     return ql.make(name, **env_kwargs), name
@@ -226,3 +226,26 @@ def layout_of(env: Any):
 
 def is_finite(env: Any) -> bool:
     return hasattr(env, "to_mdp") and hasattr(env, "num_states")
+
+
+class RenamedFlag(argparse.Action):
+    """A flag that was renamed: using it is one sentence naming the new one (``--grid`` became
+    ``--layout`` in train and solve, since ``qlearn sweep --grid`` is a hyperparameter grid)."""
+
+    def __init__(self, option_strings, dest, new: str = "", why: str = "", **kwargs):
+        self.new, self.why = new, why
+        super().__init__(option_strings, dest, help=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        raise QLearnError(f"{option_string} is now {self.new}{self.why}.")
+
+
+def add_layout_flags(group, what: str = "your own grid world") -> None:
+    """``--layout GRID|FILE``, ``--start`` and ``--walls`` (qlearn train and solve)."""
+    group.add_argument("--layout", default=None, metavar="GRID|FILE",
+                       help=f"{what}: cell rewards as '0,0,0,1;0,-1,0,0;...' (rows by ';'), or a file; "
+                       "positive cells are goals")
+    group.add_argument("--grid", action=RenamedFlag, new="--layout", why=" (a grid world's cells; qlearn sweep --grid "
+                       "is the hyperparameter grid)")
+    group.add_argument("--start", default=None, metavar="ROW,COL", help="start cell of a grid world (default: 0,0)")
+    group.add_argument("--walls", default=None, metavar="R,C;R,C", help="wall cells of a grid world")

@@ -18,7 +18,6 @@ class Progress:
         self._task = None
         self._t0 = time.monotonic()
         self._first_step = None
-        self._episodes = 0.0
 
     def __enter__(self):
         if not self.enabled:
@@ -44,17 +43,13 @@ class Progress:
         if self._progress is None:
             return
         step = int(record.get("step", 0))
-        if "chunk_episodes" in record:  # tabular: "episodes" is the running mean per seed
-            episodes = _first(record, "episodes")
-        else:  # deep: "episodes" counts this chunk's episodes over all seeds
-            self._episodes += (_first(record, "episodes") or 0) / self.seeds
-            episodes = self._episodes
+        episodes = _first(record, "episodes")  # the running count per seed (qlearn.train.contract.Metrics)
         if self._first_step is None:
             self._first_step = (step, time.monotonic())
         s0, t0 = self._first_step
         dt = time.monotonic() - t0
         rate = (step - s0) * self.seeds / dt if dt > 0 and step > s0 else None
-        ret = _first(record, "mean_return", "return_mean")
+        ret = _first(record, "return_mean")
         parts = [f"{_si(step)} steps"]
         if episodes is not None:
             parts.append(f"{_si(episodes)} ep")

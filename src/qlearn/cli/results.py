@@ -11,7 +11,7 @@ import numpy as np
 from qlearn.cli.flags import layout_of
 from qlearn.cli.output import Output
 from qlearn.errors import QLearnError
-from qlearn.planning.compare import exact_values, first_step, optimal_length, optimal_return, stationary_q
+from qlearn.planning.compare import first_step, optimal_length, optimal_return, stationary_q
 
 
 def load_run(directory: str) -> Any:
@@ -28,7 +28,7 @@ def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out
     """Save the finished Run, log per-episode aggregates, draw the plots, print the result; return the summary."""
     from qlearn.io.checkpoint import META_NAME
     from qlearn.io.rundir import os_error_sentence
-    from qlearn.train.stats import episode_records, final_returns
+    from qlearn.train.stats import episode_records
 
     returns = np.atleast_2d(np.asarray(run.episode_returns, dtype=float))
     lengths = getattr(run, "episode_lengths", None)
@@ -37,33 +37,15 @@ def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out
         run.save(rundir.path)
     except OSError as e:
         raise os_error_sentence("save the run to", rundir.path, e) from None
-    summary: dict[str, Any] = {
-        "status": "complete",
-        "env": env_name,
-        "algo": algo,
-        "seeds": int(returns.shape[0]),
-        "steps": _int_or_none(getattr(run, "steps", None)),
-        "episodes": [int(x) for x in np.asarray(getattr(run, "num_episodes", [returns.shape[1]] * returns.shape[0]))],
-        "final_return": final_returns(returns),
-        "run_dir": str(rundir.path),
-    }
+    summary: dict[str, Any] = {"status": "complete", **run.summary(), "env": env_name, "algo": algo,
+                               "run_dir": str(rundir.path)}
     trainer = getattr(run, "trainer", None)
     if bool(getattr(trainer, "budget_exhausted", False)):
         summary["budget_exhausted"] = True
         out.note(f"note: some seeds hit the step limit ({getattr(trainer, 'max_steps', '?')} steps) before finishing "
                  "their episodes; their curves are shorter.")
-    finals = [x for x in summary["final_return"] if x is not None]
-    summary["final_return_mean"] = float(np.mean(finals)) if finals else None
-    mdp = getattr(run, "mdp", None)
-    exact = None
-    if mdp is not None and hasattr(run, "greedy_policy"):
-        gamma = float(run.config["gamma"])
-        exact = exact_values(mdp, np.asarray(run.greedy_policy()), gamma, values=run.evaluate(exact=True, gamma=gamma))
-        summary.update({k: v for k, v in exact.items() if k != "solution"})
-    extra_lines: list[str] = []
-    if hasattr(run, "summary_extra"):  # what a family's run adds (games: exact exploitability)
-        extra, extra_lines = run.summary_extra()
-        summary.update(extra)
+    _, extra_lines = run.summary_extra()
+    exact = run.exact_summary() if getattr(run, "mdp", None) is not None else None
     paths = {"run_dir": str(rundir.path), "config": str(rundir.config_path), "metrics": str(rundir.metrics_path),
              "summary": str(rundir.summary_path), "checkpoint": str(rundir.checkpoint_path / META_NAME)}
     if plots:
@@ -72,13 +54,6 @@ def finish_run(rundir, run: Any, *, env: Any, env_name: str, algo: str, log, out
     summary["paths"] = paths
     _print_train_result(out, run, env, env_name, algo, summary, exact, extra_lines)
     return summary
-
-
-def _int_or_none(x: Any) -> int | None:
-    try:
-        return int(x)
-    except (TypeError, ValueError):
-        return None
 
 
 def draw_plots(directory: Path, run: Any, *, env: Any, env_name: str, algo: str, solution: Any = None) -> dict[str, str]:
@@ -107,10 +82,7 @@ def draw_plots(directory: Path, run: Any, *, env: Any, env_name: str, algo: str,
             paths["q_values"] = str(plot_q_values(
                 layout, q0, Path(directory) / Q_VALUES, policy=policy, reference_q=ref_q, reference_policy=ref_policy,
                 title=f"{algo}, seed 0: max_a Q and greedy action"))
-        if getattr(run, "kind", None) == "deep":  # continuous actions: Q(s, ·) curves and the state map
-            from qlearn.viz.continuous import continuous_plots
-
-            paths.update(continuous_plots(directory, run))
+        paths.update(run.family_plots(directory))  # continuous actions: Q(s, ·) curves and the state map
     except OSError as e:
         raise os_error_sentence("write plots to", directory, e) from None
     return paths
@@ -124,7 +96,7 @@ def _print_train_result(out: Output, run, env, env_name: str, algo: str, summary
     eps = summary["episodes"]
     budget = f"{eps[0]} episodes" if len(set(eps)) == 1 else f"{min(eps)}–{max(eps)} episodes"
     out.print(f"{algo} on {env_name}: {seeds} seed{'s' * (seeds > 1)}, {budget} each")
-    if hasattr(run, "greedy_policy"):
+    if getattr(run, "mdp", None) is not None:  # a table of actions to show
         policy = first_step(np.atleast_2d(np.asarray(run.greedy_policy()))[0])  # UCB-Q: its first step
         layout = layout_of(env)
         out.print("")

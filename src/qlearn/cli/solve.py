@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from qlearn.cli.flags import DEFAULT_ENV, build_env, is_finite, layout_of
+from qlearn.cli.flags import DEFAULT_ENV, add_layout_flags, build_env, is_finite, layout_of
 from qlearn.cli.output import Output, simple_parser
 from qlearn.errors import QLearnError
 from qlearn.planning.compare import first_step
@@ -22,9 +22,7 @@ def cmd_solve(argv: list[str]) -> int:
                       "a game: its equilibria (matrix games) or minimax values (zero-sum Markov games).")
     p.add_argument("env", nargs="?", default=DEFAULT_ENV, metavar="ENV", help=f"environment (default: {DEFAULT_ENV})")
     p.add_argument("--gamma", type=float, default=0.9, metavar="X", help="discount factor in [0, 1] (default: 0.9)")
-    p.add_argument("--grid", default=None, metavar="GRID|FILE", help="your own grid world (as for qlearn train)")
-    p.add_argument("--start", default=None, metavar="ROW,COL", help="start cell of a grid world")
-    p.add_argument("--walls", default=None, metavar="R,C;R,C", help="wall cells of a grid world")
+    add_layout_flags(p)
     p.add_argument("--env-arg", action="append", default=[], metavar="KEY=VALUE", help="keyword argument for the environment")
     p.add_argument("--plot", default=None, metavar="PNG", help="also draw V* and π* to this PNG (grid worlds)")
     p.add_argument("--options", default=None, metavar="NAME",

@@ -23,6 +23,7 @@ from qlearn.backend import enable_compile_cache
 from qlearn.cli.flags import (
     DEFAULT_ENV,
     add_config_flags,
+    add_layout_flags,
     build_env,
     config_to_dict,
     flag_name,
@@ -60,7 +61,7 @@ def _train_parser(algo: str | None) -> argparse.ArgumentParser:
         "          env steps under --steps.\n"
         "The hyperparameter flags depend on --algo: see 'qlearn train --algo NAME --help'.\n"
         "Examples: qlearn train cliffwalking --algo sarsa --alpha 0.5\n"
-        "          qlearn train --grid '0,0,1;0,-1,0' --walls 0,1 --epsilon exponential:1,0.01,0.99",
+        "          qlearn train --layout '0,0,1;0,-1,0' --walls 0,1 --epsilon exponential:1,0.01,0.99",
         add_help=algo is not None,
     )
     p.add_argument("env", nargs="?", default=None, metavar="ENV",
@@ -85,11 +86,7 @@ def _train_parser(algo: str | None) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else")
     p.add_argument("--quiet", action="store_true", help="no progress bar or messages on stderr")
     env_group = p.add_argument_group("environment options")
-    env_group.add_argument("--grid", default=None, metavar="GRID|FILE",
-                           help="your own grid world: cell rewards as '0,0,0,1;0,-1,0,0;...' (rows by ';'), or a file; "
-                           "positive cells are goals")
-    env_group.add_argument("--start", default=None, metavar="ROW,COL", help="start cell of a grid world (default: 0,0)")
-    env_group.add_argument("--walls", default=None, metavar="R,C;R,C", help="wall cells of a grid world")
+    add_layout_flags(env_group)
     env_group.add_argument("--env-arg", action="append", default=[], metavar="KEY=VALUE",
                            help="keyword argument for the environment (repeatable), e.g. is_slippery=false")
     return p
@@ -122,7 +119,7 @@ def cmd_train(argv: list[str]) -> int:
     enable_compile_cache()
     if args.resume is not None:
         given = [flag_name(n) for n in hp_names if getattr(args, f"hp_{n}") is not None]
-        for flag in ("env", "steps", "episodes", "seeds", "seed", "grid", "start", "walls", "env_arg", "out", "preset"):
+        for flag in ("env", "steps", "episodes", "seeds", "seed", "layout", "start", "walls", "env_arg", "out", "preset"):
             value = getattr(args, flag)
             if value not in (None, []):
                 given.append(flag.upper() if flag == "env" else flag_name(flag))
@@ -164,7 +161,7 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
 
     hyper = with_preset(entry.name, entry.config_cls, args.preset, hyperparameters_from_args(args, entry.config_cls))
     config = entry.config_cls(**hyper)  # validates every value before anything is written
-    if not entry.family.finite_env and not (args.grid or args.start or args.walls or args.env_arg):
+    if not entry.family.finite_env and not (args.layout or args.start or args.walls or args.env_arg):
         env_name = args.env or getattr(entry.config_cls, "default_env", None) or entry.family.default_env
         env = entry.family.resolve_env(env_name)  # a bad name fails here, before any file
         entry.family.check_env(entry.name, config, env)  # so does an action space the algo cannot act in

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,10 +43,11 @@ from qlearn.backend import prepare_for_deep
 from qlearn.distributed import cluster
 from qlearn.distributed.apex import ActorWorker, ReplayServer, values_of
 from qlearn.distributed.config import ApexConfig, actor_epsilons, dqn_config
-from qlearn.errors import QLearnError, check_range, unknown_name
+from qlearn.errors import QLearnError, QLearnWarning, check_range
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.train import compile as _compile
 from qlearn.train.compile import jit
+from qlearn.train.contract import episode_metrics, upgrade_metrics
 from qlearn.train.deep import DeepRun, resolve_env
 from qlearn.train.deep_run import run_from_checkpoint
 from qlearn.train.deep_setup import agent_builder
@@ -56,16 +58,9 @@ DEFAULT_CHUNK_STEPS = 10_000
 
 
 def make_apex_config(hyperparameters: dict[str, Any]) -> ApexConfig:
-    from dataclasses import fields
+    from qlearn.agents.registry import make_config
 
-    names = [f.name for f in fields(ApexConfig)]
-    hp = dict(hyperparameters)
-    for key in hp:
-        if key not in names:
-            raise unknown_name("hyperparameter of apex-dqn", key, names)
-    if isinstance(hp.get("net_arch"), list):
-        hp["net_arch"] = tuple(hp["net_arch"])
-    return ApexConfig(**hp)
+    return make_config("apex-dqn", hyperparameters)
 
 
 def check_env(algo: str, config: ApexConfig, env: Any) -> None:
@@ -179,7 +174,7 @@ class ApexTrainer:
     def _replace(self, i: int) -> None:
         try:
             self._ray.kill(self._actors[i])
-        except Exception:  # noqa: BLE001 - it is gone already
+        except (self._ray.exceptions.RayError, ValueError):  # it is gone already
             pass
         self.replaced += 1
         self._incarnation[i] += 1
@@ -200,16 +195,19 @@ class ApexTrainer:
         if not self._unanswered:  # kept, so this trainer can still checkpoint or go on (with a new cluster)
             try:
                 self._initial_replay = self._get(self.replay.arrays.remote(), "fetching the replay buffer")
-            except Exception:  # noqa: BLE001 - a dead cluster: the last checkpoint is what there is
-                pass
+            except (QLearnError, self._ray.exceptions.RayError) as e:  # a dead cluster
+                warnings.warn(f"the replay buffer could not be fetched before Ray stopped ({e}); a checkpoint "
+                              "written from here on keeps the one the last checkpoint fetched.", QLearnWarning,
+                              stacklevel=2)
             try:
                 self._get(self.replay.discard_snapshots.remote(), "removing the replay snapshots")
-            except Exception:  # noqa: BLE001
-                pass
+            except (QLearnError, self._ray.exceptions.RayError) as e:
+                warnings.warn(f"the replay actor's snapshot files were not removed ({e}).", QLearnWarning,
+                              stacklevel=2)
         for handle in [*self._actors, self.replay]:
             try:
                 self._ray.kill(handle)
-            except Exception:  # noqa: BLE001
+            except (self._ray.exceptions.RayError, ValueError):  # gone already
                 pass
         if self._owns_ray:
             self._ray.shutdown()
@@ -296,6 +294,7 @@ class ApexTrainer:
         target = min(self.env_steps + self.chunk_steps, self.steps)
         learned: list[dict] = []
         chunk_returns: list[float] = []
+        lengths0 = len(self.lengths)
         collecting = self.env_steps < self.steps  # else this is the last chunk: the rounds the steps still allow
         while (self.env_steps < target) if collecting else (self.rounds < self._rounds_allowed()):
             can_train = self.rounds < self._rounds_allowed()
@@ -312,12 +311,12 @@ class ApexTrainer:
             "chunk": self.chunk_index,
             "step": self.env_steps,
             **{k: mean([m[k] for m in learned]) for k in ("loss", "q_mean")},
-            "episodes": len(chunk_returns),
-            "return_mean": mean(chunk_returns),
+            **episode_metrics(chunk_returns, self.lengths[lengths0:], [len(self.returns)]),
             "return_per_seed": [mean(chunk_returns)],
             "learner_rounds": self.rounds,
             "gradient_steps": self.rounds * self.config.gradient_steps,
-            "env_steps_per_second": (self.env_steps - steps0) / elapsed if elapsed > 0 else None,
+            "sps": (self.env_steps - steps0) / elapsed if elapsed > 0 else None,
+            "seconds": elapsed,
             "updates_per_second": (self.rounds - rounds0) * self.config.gradient_steps / elapsed if elapsed > 0 else None,
             "actors": self.config.actors,
             "actors_replaced": self.replaced,
@@ -400,5 +399,5 @@ class ApexTrainer:
         trainer.returns, trainer.lengths = list(map(float, arrays["returns"])), list(map(int, arrays["lengths"]))
         trainer.env_steps, trainer.rounds = int(meta["step"]), int(meta["rounds"])
         trainer.replaced, trainer.chunk_index = int(meta["replaced"]), int(meta["chunk_index"])
-        trainer.metrics, trainer.wall_seconds = list(meta["metrics"]), float(meta["wall_seconds"])
+        trainer.metrics, trainer.wall_seconds = upgrade_metrics(meta["metrics"], 1), float(meta["wall_seconds"])
         return trainer

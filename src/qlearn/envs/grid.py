@@ -145,7 +145,7 @@ def _jsonify(value: Any) -> Any:
 def _same(a: Any, b: Any) -> bool:
     try:
         return bool(np.array_equal(np.asarray(a, dtype=object), np.asarray(b, dtype=object))) if a is not None or b is not None else True
-    except Exception:  # noqa: BLE001
+    except (TypeError, ValueError):  # not comparable as arrays: not the same layout
         return False
 
 

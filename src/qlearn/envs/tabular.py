@@ -278,6 +278,22 @@ class TabularMDP:
             return Successors(nxt, cum, rew, ter, vals, rcum)
         return Successors(nxt, cum, rew, ter)
 
+    def sample_step(self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator):
+        """One sampled transition from each of the states ``s`` by the actions ``a`` (int vectors,
+        numpy): (next states, rewards (float64, discrete distributions and Gaussian noise sampled),
+        terminates). The sampler every Monte Carlo evaluation uses (``qlearn.train.run``)."""
+        succ = self.successors
+        n = len(s)
+        cum = succ.cum_prob[s, a]
+        j = np.minimum((cum <= rng.random(n)[:, None]).sum(axis=1), cum.shape[1] - 1)
+        s2 = succ.next_state[s, a, j]
+        r = succ.reward[s, a, j].astype(np.float64)
+        if self.reward_values is not None:  # a discrete reward distribution: sample it
+            r = self.sample_rewards(s, a, s2, rng.random(n)).astype(np.float64)
+        if self.reward_std is not None:
+            r = r + self.reward_std[s, a] * rng.standard_normal(n)
+        return s2, r, succ.terminates[s, a, j]
+
     def sample_rewards(self, s, a, s2, u) -> np.ndarray:
         """Rewards of transitions (s, a, s') from uniforms ``u`` in [0, 1) (numpy; broadcasts):
         the discrete distribution's inverse CDF, or the mean reward when there is none (no

@@ -33,7 +33,7 @@ def _policy_probs(mdp: TabularMDP, policy: Any) -> np.ndarray:
     S, A = mdp.num_states, mdp.num_actions
     try:
         pol = np.asarray(policy)
-    except Exception:  # noqa: BLE001
+    except (TypeError, ValueError):  # ragged or not numbers
         raise QLearnError("policy must be an array of actions or action probabilities.") from None
     if pol.dtype.kind not in "iufb":
         raise QLearnError("policy must be an array of actions or action probabilities.")

@@ -11,6 +11,9 @@ without one, by a sparse linear solve.
 
 This is how MAXQ-Q acts (Dietterich 2000, "recursively greedy" execution, §4.1), and the policy
 whose value MAXQ-Q converges to (the recursively optimal one, with exploration gone).
+:func:`sample_recursive_greedy` samples episodes of the same policy (``run.evaluate(episodes=N)``),
+with ``qlearn.planning.sampling.simulate_with_memory`` (a policy acting on the state and a
+memory: here the task stack).
 """
 
 from __future__ import annotations
@@ -63,14 +66,13 @@ def stack_paths(h: Any, root: int) -> list[tuple[int, ...]]:
     return out
 
 
-def recursive_greedy_value(mdp: Any, hierarchy: Any, v_tab: np.ndarray, c_tab: np.ndarray, gamma: float,
-                           c_tilde: np.ndarray | None = None) -> float:
-    """Exact expected discounted return from the start distribution of the recursively greedy
-    policy of one seed's MAXQ tables (module docstring); with pseudo-rewards each task chooses
-    by its private completion ``c_tilde``. The return is the MDP's: pseudo-rewards are not in it."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
-
+def recursive_greedy_controller(mdp: Any, hierarchy: Any, v_tab: np.ndarray, c_tab: np.ndarray,
+                                c_tilde: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+    """The recursively greedy policy of one seed's MAXQ tables as a controller on (state, stack):
+    ``action`` (S, C) the primitive taken in s with stack j (after popping the tasks that ended
+    in s and descending greedily), ``after`` (S, C) the stack it leaves (the composites pushed on
+    the way), and ``start`` the index of the root's stack, C = :func:`stack_paths`. What
+    :func:`recursive_greedy_value` evaluates and :func:`sample_recursive_greedy` samples."""
     h = hierarchy.arrays()
     root = h.names.index(hierarchy.root)
     terminal = hierarchy.terminal_array()  # (S, N)
@@ -96,6 +98,19 @@ def recursive_greedy_value(mdp: Any, hierarchy: Any, v_tab: np.ndarray, c_tab: n
             if h.action[child] < 0:
                 raise QLearnError(f"task '{h.names[node]}' has no child it can invoke in state {s}.")
             action[s, j], after[s, j] = h.action[child], index[path]
+    return action, after, index[(root,)]
+
+
+def recursive_greedy_value(mdp: Any, hierarchy: Any, v_tab: np.ndarray, c_tab: np.ndarray, gamma: float,
+                           c_tilde: np.ndarray | None = None) -> float:
+    """Exact expected discounted return from the start distribution of the recursively greedy
+    policy of one seed's MAXQ tables (module docstring); with pseudo-rewards each task chooses
+    by its private completion ``c_tilde``. The return is the MDP's: pseudo-rewards are not in it."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    action, after, start = recursive_greedy_controller(mdp, hierarchy, v_tab, c_tab, c_tilde)
+    S, C = action.shape
     P, R, T = mdp.transitions, mdp.rewards, mdp.terminates
     rows, cols, vals = [], [], []
     reward = np.zeros(S * C)
@@ -120,5 +135,20 @@ def recursive_greedy_value(mdp: Any, hierarchy: Any, v_tab: np.ndarray, c_tab: n
         if gamma >= 1.0:
             raise QLearnError("the recursively greedy value needs gamma < 1 on an env without a time limit.")
         value = spla.spsolve((sp.identity(S * C, format="csc") - gamma * M.tocsc()), reward)
-    start = index[(root,)]
     return float(mdp.initial @ value[np.arange(S) * C + start])
+
+
+def sample_recursive_greedy(mdp: Any, hierarchy: Any, v_tab: np.ndarray, c_tab: np.ndarray, episodes: int,
+                            rng: np.random.Generator, gamma: float = 1.0, c_tilde: np.ndarray | None = None,
+                            max_steps: int = 10_000) -> np.ndarray:
+    """Returns (discounted by ``gamma``) of ``episodes`` sampled episodes of the policy
+    :func:`recursive_greedy_value` evaluates: the agent acts on its state and its task stack."""
+    action, after, start = recursive_greedy_controller(mdp, hierarchy, v_tab, c_tab, c_tilde)
+
+    def act(s, m, u):
+        return action[s, m], after[s, m]
+
+    from qlearn.planning.sampling import simulate_with_memory
+
+    return simulate_with_memory(mdp, lambda s, u: np.full(len(s), start), act, None, episodes, rng, gamma,
+                                max_steps)

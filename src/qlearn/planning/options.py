@@ -111,14 +111,15 @@ def smdp_value_iteration(env_or_mdp: Any, options: Any, gamma: float, tol: float
 
 
 def evaluate_option_policy(env_or_mdp: Any, options: Any, gamma: float, policy: Any,
-                           model: OptionModel | None = None) -> np.ndarray:
+                           model: OptionModel | None = None, horizon: int | None = None) -> np.ndarray:
     """V(s) of choosing option ``policy[s]`` in every state and running it to termination
     (V = R_μ + P_μ V, one linear solve); 0 in terminal states and where no option can start.
-    ``model``: these options' :func:`option_models` at ``gamma``, if already computed."""
+    ``model``: these options' :func:`option_models` at ``gamma``, if already computed.
+    ``horizon``: the value over that many primitive steps instead (the episode cut there, as by
+    a time limit, even inside an option), by as many backups of the pair (state, executing option)."""
     mdp = as_mdp(env_or_mdp)
     options = _options(options, env_or_mdp, mdp)
-    if model is None:
-        model = option_models(mdp, options, gamma)
+    gamma = check_gamma(gamma)
     mu = np.asarray(policy, dtype=np.int64)
     S = mdp.num_states
     if mu.shape != (S,) or np.any(mu < 0) or np.any(mu >= options.num_options):
@@ -127,9 +128,40 @@ def evaluate_option_policy(env_or_mdp: Any, options: Any, gamma: float, policy: 
     if np.any(~options.initiation[mu, np.arange(S)] & live):
         s = int(np.flatnonzero(~options.initiation[mu, np.arange(S)] & live)[0])
         raise QLearnError(f"option policy picks option '{options.names[mu[s]]}' in state {s}, outside its initiation set.")
+    if horizon is not None:
+        return _option_policy_over(mdp, options, gamma, mu, live, int(check_range("horizon", horizon, 1, None,
+                                                                                   integer=True)))
+    if model is None:
+        model = option_models(mdp, options, gamma)
     R = np.where(live, model.reward[mu, np.arange(S)], 0.0)
     P = np.where(live[:, None], model.transition[mu, np.arange(S)], 0.0)
-    return np.linalg.solve(np.eye(S) - P, R)
+    try:
+        return np.linalg.solve(np.eye(S) - P, R)
+    except np.linalg.LinAlgError:
+        raise QLearnError(
+            f"this option policy can run forever (from some state) without ending the episode, so its value at "
+            f"gamma={gamma:g} is undefined; use gamma < 1 or an env with a time limit."
+        ) from None
+
+
+def _option_policy_over(mdp, options, gamma: float, mu: np.ndarray, live: np.ndarray, horizon: int) -> np.ndarray:
+    """V(s) over ``horizon`` steps of the option policy ``mu``: with W_k(o, s) the value of
+    executing o in s with k steps left, W_k = r_o + γ M_o [(1 − β_o) W_(k−1)(o, ·) + β_o V_(k−1)]
+    and V_k(s) = W_k(μ(s), s) where a decision is taken (0 elsewhere)."""
+    r, C = _tables(mdp)
+    S, A = r.shape
+    C = C.reshape(S, A, S)
+    pi, beta = options.policy, options.termination  # (O, S, A), (O, S)
+    M = np.einsum("osa,sap->osp", pi, C)
+    r_pi = (pi * r[None]).sum(axis=2)  # (O, S)
+    states = np.arange(S)
+    W = np.zeros(r_pi.shape)
+    V = np.zeros(S)
+    for _ in range(horizon):
+        arrive = (1.0 - beta) * W + beta * V[None, :]  # the value on arrival in s', by option
+        W = r_pi + gamma * np.matmul(M, arrive[:, :, None])[:, :, 0]
+        V = np.where(live, W[mu, states], 0.0)
+    return V
 
 
 def end_states(env_or_mdp: Any, options: Any) -> np.ndarray:

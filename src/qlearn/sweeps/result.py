@@ -10,8 +10,8 @@ over seeds, min and max):
   config's γ (finite MDPs, learners whose table is over actions; lower is better);
 - ``final_return``: mean undiscounted return of the seed's last 10 % of episodes (at least one);
 - ``mean_return``: mean return of all its episodes (the area under the learning curve);
-- ``eval_return``: mean return of 100 Monte Carlo episodes of the greedy policy (any finite env;
-  deep runs: their own ``evaluate``).
+- ``eval_return``: ``run.evaluate()``: the mean return of sampled episodes of the greedy policy
+  (100 per seed for the tabular and games families, 20 for deep and multi-agent runs).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ LOWER_IS_BETTER = ("q_error",)
 
 
 def _finite_single_agent(run: Any) -> bool:
-    return getattr(run, "kind", "") == "tabular" and getattr(run, "mdp", None) is not None
+    return getattr(run, "mdp", None) is not None  # games' runs have none: their oracle is per agent
 
 
 def _final_returns(run: Any, fraction: float = 0.1) -> np.ndarray:
@@ -68,8 +68,7 @@ def seed_metric(run: Any, metric: str) -> np.ndarray:
         r = np.asarray(run.episode_returns, np.float64)
         return np.array([np.nanmean(row) if np.isfinite(row).any() else np.nan for row in r])
     if metric == "eval_return":
-        values = np.asarray(run.evaluate(100) if _finite_single_agent(run) else run.evaluate(), np.float64)
-        return values.mean(axis=-1) if values.ndim > 1 else values
+        return np.asarray(run.evaluate(), np.float64)  # the contract: (seeds,), sampled
     if not _finite_single_agent(run):
         raise QLearnError(f"metric '{metric}' needs a finite single-agent MDP; use final_return or eval_return.")
     if metric == "exact_value":

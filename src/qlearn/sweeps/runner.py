@@ -40,18 +40,6 @@ SWEEP_FORMAT_VERSION = 1
 SWEEP_FILE = "sweep.json"
 
 
-def _is_tabular(trainer_cls: type) -> bool:
-    from qlearn.train.tabular import TabularTrainer
-
-    return isinstance(trainer_cls, type) and issubclass(trainer_cls, TabularTrainer)
-
-
-def _is_deep(trainer_cls: type) -> bool:
-    from qlearn.train.deep import DeepTrainer
-
-    return isinstance(trainer_cls, type) and issubclass(trainer_cls, DeepTrainer)
-
-
 def _group_chunk(member_seeds: int, total_seeds: int) -> int:
     """The group's chunk length: what each member would choose alone, cut so that the chunk's
     per-seed output buffers of all the group's seeds stay under the engine's bound. (Not the
@@ -71,8 +59,8 @@ class SweepRunner:
         entry = get_algo(spec["algo"])
         self.family = entry.family
         self.trainer_cls = self.family.trainer_cls()
-        self.tabular = _is_tabular(self.trainer_cls)
-        self.deep = _is_deep(self.trainer_cls)
+        self.tabular = self.family.sweep_batching == "tabular"
+        self.deep = self.family.sweep_batching == "deep"
         self.env = env
         n = len(spec["configs"])
         self.trainers: list = trainers if trainers is not None else [None] * n
@@ -327,7 +315,7 @@ def resume_sweep(directory: Any, *, checkpoint_every: float = 60.0, progress=Non
     else:
         raise QLearnError(f"the sweep in '{directory}' was over an unnamed environment and saved no trainer to "
                           "rebuild it from.")
-    if _is_tabular(trainer_cls) and any(t is None for t in trainers):
+    if family.sweep_batching == "tabular" and any(t is None for t in trainers):
         trainers = None  # built afresh, with the same grouping
     runner = SweepRunner(spec, env, trainers)
     return runner.run(directory=directory, checkpoint_every=checkpoint_every, progress=progress)

@@ -88,9 +88,19 @@ def plan_trials(runner: Any, configs_per_trial: int | None) -> list[list[int]]:
     return [g[i: i + size] for g in runner.groups for i in range(0, len(g), size)]
 
 
+def chunk_score(trainers: list) -> float:
+    """A trial's ``score``: the mean over its configs of the last chunk's ``return_mean`` (the
+    schema every family's trainer emits, ``qlearn.train.contract.Metrics``); NaN before any
+    episode has finished."""
+    import numpy as np
+
+    scores = [t.metrics[-1].get("return_mean") for t in trainers if t is not None and t.metrics]
+    scores = [s for s in scores if s is not None]
+    return float(np.mean(scores)) if scores else float("nan")
+
+
 def _trial(config: dict, spec: dict, env: Any) -> None:
     """One Tune trial: its configs in one program, reports per chunk, a checkpoint at the end."""
-    import numpy as np
     from ray import tune
 
     from qlearn.sweeps.runner import SweepRunner
@@ -102,9 +112,7 @@ def _trial(config: dict, spec: dict, env: Any) -> None:
     every_report = bool(config.get("checkpoint_every_report"))
 
     def report(done: int, total: int, final: bool = False) -> None:
-        scores = [t.metrics[-1].get("mean_return") for t in runner.trainers if t is not None and t.metrics]
-        scores = [s for s in scores if s is not None]
-        metrics = {"score": float(np.mean(scores)) if scores else float("nan"), "fraction_done": done / max(total, 1)}
+        metrics = {"score": chunk_score(runner.trainers), "fraction_done": done / max(total, 1)}
         if final or every_report:
             with tempfile.TemporaryDirectory() as d:
                 for j, t in zip(indices, runner.trainers):

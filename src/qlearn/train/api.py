@@ -52,6 +52,8 @@ def load(directory):
     return family.trainer_cls().load_run(directory, meta, arrays)
 
 
-def evaluate(run, episodes: int | None = None, **kwargs):
-    """Greedy-policy returns of a run: per seed (tabular), or (seeds, episodes) for deep runs."""
-    return run.evaluate(episodes, **kwargs)
+def evaluate(run, episodes: int | None = None, *, exact: bool = False, gamma: float | None = None,
+             seed: int | None = None):
+    """The value of each seed's learned policy, (seeds,), for a run of any family: sampled over
+    ``episodes`` episodes, or ``exact=True`` by policy evaluation (``qlearn.train.contract``)."""
+    return run.evaluate(episodes, exact=exact, gamma=gamma, seed=seed)

@@ -30,6 +30,7 @@ from qlearn.backend import prepare_for_deep, seed_devices
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.train.compile import COMPILER_OPTIONS, jit, jit_once
+from qlearn.train.contract import episode_metrics, upgrade_metrics
 from qlearn.train.deep_driver import PendingInit, cached_jax_driver, derive_keys, make_jax_driver
 from qlearn.train.deep_eval import evaluate_deep, make_greedy_evaluator
 from qlearn.train.deep_run import DEEP_FORMAT, DeepRun, run_from_checkpoint
@@ -215,6 +216,8 @@ class DeepTrainer:
             chunk_returns.append(self._returns[s][-1])
         self.wall_seconds += seconds
         all_returns = np.concatenate(chunk_returns) if chunk_returns else np.zeros(0)
+        all_lengths = np.concatenate([self._lengths[s][-1] for s in range(self.seeds)])
+        counts = [sum(len(r) for r in per) for per in self._returns]
         # whatever the learner reports (mean over the chunk's rounds, then over seeds), the
         # actor's schedules, the episodes; per seed too
         learned = {k: np.asarray(v) for k, v in summary["learner"].items()}
@@ -223,10 +226,11 @@ class DeepTrainer:
             "step": self.step,
             **{k: _float(np.nanmean(v)) if np.any(np.isfinite(v)) else None for k, v in learned.items()},
             **{k: _float(np.mean(v)) for k, v in summary["exploration"].items()},
-            "episodes": int(all_returns.size),
-            "return_mean": _float(all_returns.mean()) if all_returns.size else None,
+            **episode_metrics(all_returns, all_lengths, counts),
             "return_per_seed": [_float(r.mean()) if r.size else None for r in chunk_returns],
             **{f"{k}_per_seed": [_float(x) for x in v] for k, v in learned.items()},
+            "seconds": seconds,
+            "sps": length * self.num_envs * self.seeds / max(seconds, 1e-9),
             "wall_seconds": self.wall_seconds,
         }
         self.metrics.append(metrics)
@@ -345,7 +349,7 @@ class DeepTrainer:
         trainer.run_keys = jnp.asarray(arrays["run_keys"])
         trainer.vec_step = int(meta["vec_step"])
         trainer.chunk_index = int(meta["chunk_index"])
-        trainer.metrics = list(meta["metrics"])
+        trainer.metrics = upgrade_metrics(meta["metrics"], trainer.seeds)
         trainer.wall_seconds = float(meta["wall_seconds"])
         trainer._returns, trainer._lengths = unpadded_episodes(arrays["returns"], arrays["lengths"], arrays["counts"])
         return trainer

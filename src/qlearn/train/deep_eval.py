@@ -17,6 +17,7 @@ import numpy as np
 from qlearn.agents.deep.protocol import DeepAgent
 from qlearn.errors import QLearnError, check_range
 from qlearn.train.compile import cached, jit, options_key
+from qlearn.train.contract import EVAL_SEED_OFFSET
 from qlearn.train.deep_setup import make_config, program_key, resolve_env
 from qlearn.train.host import make_vector
 
@@ -52,7 +53,7 @@ def make_greedy_evaluator(agent: DeepAgent, env: Any, env_params: Any, max_steps
 def evaluate_deep(run: Any, episodes: int = 20, seed: int | None = None) -> np.ndarray:
     """Greedy returns of every seed's network of ``run`` (a ``DeepRun``): numpy (seeds, episodes)."""
     episodes = check_range("episodes", episodes, 1, integer=True)
-    eval_seed = run.seed + 1_000_003 if seed is None else check_range("seed", seed, 0, integer=True)
+    eval_seed = run.seed + EVAL_SEED_OFFSET if seed is None else check_range("seed", seed, 0, integer=True)
     handle = run._env_handle
     if handle is None:
         if run.env is None:

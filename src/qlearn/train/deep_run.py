@@ -28,7 +28,7 @@ from qlearn.io.checkpoint import flatten_tree, save_checkpoint, unflatten_tree
 from qlearn.train.compile import cached, jit, options_key
 from qlearn.train.deep_eval import evaluate_deep
 from qlearn.train.deep_setup import build_agent, make_config, program_key, resolve_env
-from qlearn.train.run import RunBase
+from qlearn.train.run import RunBase, undiscounted_only
 
 DEEP_FORMAT = 2
 _ON_OBS: dict = {}  # jitted greedy_action / q_values per (function, algo, config, spec)
@@ -124,10 +124,19 @@ class DeepRun(RunBase):
         a = self._on_obs("greedy_action", obs, seed_index)
         return int(a) if a.ndim == 0 and np.issubdtype(a.dtype, np.integer) else a
 
-    # -- evaluation ----------------------------------------------------------------------------
-    def evaluate(self, episodes: int | None = None, seed: int | None = None) -> np.ndarray:
-        """Greedy returns, shape (seeds, episodes) numpy (20 episodes unless told)."""
-        return evaluate_deep(self, 20 if episodes is None else episodes, seed=seed)
+    # -- evaluation (the contract's evaluate / evaluate_episodes: qlearn.train.run.RunBase) ------
+    default_eval_episodes = 20
+
+    def _sample_returns(self, episodes: int, gamma: float, seed: int) -> np.ndarray:
+        """Greedy returns (seeds, episodes) of the agent's ``greedy_action``, undiscounted."""
+        undiscounted_only(self.algo, gamma)
+        return evaluate_deep(self, episodes, seed=seed)
+
+    def family_plots(self, directory) -> dict[str, str]:
+        """Continuous actions in 1-D on a known env: the Q(s, ·) curves and the state map."""
+        from qlearn.viz.continuous import continuous_plots
+
+        return continuous_plots(directory, self)
 
     # -- saving --------------------------------------------------------------------------------
     def save(self, directory) -> None:

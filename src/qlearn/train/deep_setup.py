@@ -28,9 +28,10 @@ import numpy as np
 from qlearn.agents.deep import DEEP
 from qlearn.agents.deep.protocol import DeepAgent
 from qlearn.agents.registry import get_algo, with_preset
+from qlearn.agents.registry import make_config as registry_make_config
 from qlearn.envs import jax_envs
 from qlearn.envs.spec import EnvSpec
-from qlearn.errors import QLearnError, unknown_name
+from qlearn.errors import QLearnError
 from qlearn.train.host import make_single
 
 
@@ -79,16 +80,7 @@ def make_config(algo: str, hyperparameters: dict[str, Any]) -> Any:
             hp["learning_rate"], hp["lr_linear_decay"] = float(lr[4:]), True
         except ValueError:
             raise QLearnError(f"learning_rate must be a number or 'lin_<number>', got {lr!r}.") from None
-    hp = with_preset(algo, entry.config_cls, hp.pop("preset", None), hp)
-    for key in hp:
-        if key not in names:
-            raise unknown_name(f"hyperparameter of {algo}", key, names)
-    if isinstance(hp.get("net_arch"), list):
-        hp["net_arch"] = tuple(hp["net_arch"])
-    try:
-        return entry.config_cls(**hp)
-    except TypeError as e:  # pragma: no cover - guarded by the name check above
-        raise QLearnError(f"bad hyperparameters for {algo}: {e}.") from None
+    return registry_make_config(algo, with_preset(algo, entry.config_cls, hp.pop("preset", None), hp))
 
 
 def _parse_train_freq(value: Any) -> Any:

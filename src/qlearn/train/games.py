@@ -17,6 +17,7 @@ import numpy as np
 
 from qlearn.agents.tabular.base import Problem
 from qlearn.errors import QLearnError, check_range
+from qlearn.planning.sampling import simulate_policy
 from qlearn.train.run import Run
 from qlearn.train.tabular import TabularTrainer
 
@@ -70,8 +71,8 @@ class GameTrainer(TabularTrainer):
         s, j = np.arange(S)[:, None, None], np.arange(J)[None, :, None]
         return np.moveaxis(R[:, s, j, succ.next_state], 0, -1).astype(np.float32)  # (S, J, Ks, n)
 
-    def _mean_return(self, rets: np.ndarray):
-        return [float(x) for x in rets.mean(axis=0)] if len(rets) else None
+    def _agent_returns(self, rets: np.ndarray) -> dict[str, Any]:
+        return {"return_mean_per_agent": [float(x) for x in rets.mean(axis=0)] if len(rets) else None}
 
     def _env_to_arrays(self) -> dict[str, np.ndarray]:
         g = self.game
@@ -122,23 +123,58 @@ class GameRun(Run):
         return [self.policy(i) for i in range(self.game.n_agents)]
 
     def greedy_policy(self) -> np.ndarray:
-        """(seeds, S) joint action each seed's agents play most likely in each state."""
+        """(seeds, S, n): the action each agent plays most likely in each state (its learned
+        policy is mixed: :meth:`policies`)."""
+        return np.stack([np.argmax(p, axis=-1) for p in self.policies()], axis=-1)
+
+    def predict(self, obs: Any, seed_index: int = 0) -> np.ndarray:
+        """Each agent's most likely action in state ``obs`` (an int): an int array (n,); for an
+        int array of states (B,), (B, n)."""
+        seed_index = int(check_range("seed_index", seed_index, 0, self.seeds - 1, integer=True))
+        policy = self.greedy_policy()[seed_index]
+        states = np.asarray(obs)
+        if states.dtype.kind not in "iu" or np.any(states < 0) or np.any(states >= policy.shape[0]):
+            raise QLearnError(f"obs must be a state index in [0, {policy.shape[0]}), got {obs!r}.")
+        return policy[states]
+
+    def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
+        """The learner's main table at state ``obs`` for seed ``seed_index`` (``q``'s layout:
+        (A_0, A_1) for minimax-Q, agent 0's (A_0,) for independent Q-learning)."""
+        seed_index = int(check_range("seed_index", seed_index, 0, self.seeds - 1, integer=True))
+        s = int(check_range("obs", obs, 0, self.game.num_states - 1, integer=True))
+        return np.asarray(self.q)[seed_index, s]
+
+    def joint_policy(self) -> np.ndarray:
+        """(seeds, S, J): the probability of each joint action, the agents' policies taken as
+        independent (for CE-Q: its marginals, as ``summary_extra`` says)."""
         joint = self.policies()[0]
         for p in self.policies()[1:]:
             joint = (joint[..., :, None] * p[..., None, :]).reshape(*joint.shape[:-1], -1)
-        return np.argmax(joint, axis=-1)
+        return joint
 
-    def predict(self, obs: Any, seed_index: int = 0) -> Any:
-        """Each agent's most likely action in state ``obs``: a tuple (one int per agent)."""
-        joint = super().predict(obs, seed_index)
-        return tuple(int(a) for a in np.unravel_index(joint, self.game.num_actions))
+    def _sample_returns(self, episodes: int, gamma: float, seed: int) -> np.ndarray:
+        """Agent 0's returns of sampled episodes of the learned (mixed) policies."""
+        rng = np.random.default_rng(seed)
+        mdp = self.game.joint()
+        return np.stack([simulate_policy(mdp, p, episodes, rng, gamma=gamma) for p in self.joint_policy()])
+
+    def _exact_values(self, gamma: float) -> np.ndarray:
+        """Agent 0's exact value of the learned policies (every agent's: :meth:`agent_values`)."""
+        return self.agent_values(gamma)[:, 0]
+
+    def agent_values(self, gamma: float | None = None) -> np.ndarray:
+        """Each agent's exact discounted value of the learned policies from the start
+        distribution, ``(seeds, n)`` (discount ``gamma``, default the run's)."""
+        from qlearn.planning.games import policy_values
+
+        return policy_values(self.game, self.policies(), self.discount() if gamma is None else gamma)
 
     def exploitability(self, gamma: float | None = None):
         from qlearn.planning.games import exploitability
 
         return exploitability(self.game, self.policies(), self.config["gamma"] if gamma is None else gamma)
 
-    def summary_extra(self) -> tuple[dict[str, Any], list[str]]:
+    def _summary_extra(self) -> tuple[dict[str, Any], list[str]]:
         """What ``qlearn train`` adds to the summary and prints: exact exploitability."""
         gamma = float(self.config["gamma"])
         e = self.exploitability(gamma)
@@ -157,10 +193,3 @@ class GameRun(Run):
             lines.append("The agents act on a correlated joint distribution (run.tables['ce']); the figures above "
                          "treat their marginals as independent policies.")
         return out, lines
-
-    def evaluate(self, episodes: int | None = None, *, gamma: float | None = None, **kwargs: Any) -> np.ndarray:
-        """Each agent's exact discounted value of the learned policies from the start
-        distribution, ``(seeds, n)`` (discount ``gamma``, default the run's)."""
-        from qlearn.planning.games import policy_values
-
-        return policy_values(self.game, self.policies(), self.config["gamma"] if gamma is None else gamma)

@@ -31,6 +31,7 @@ from qlearn.errors import QLearnError, QLearnWarning, check_range
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.replay import uniform
 from qlearn.train.compile import cached, jit, options_key
+from qlearn.train.contract import episode_metrics, upgrade_metrics
 from qlearn.train.deep_setup import program_key, run_time_values, with_values
 from qlearn.train.marl_run import (
     MarlRun, config_dict, env_from_meta, game_arrays, greedy_returns, run_from_checkpoint,
@@ -287,18 +288,21 @@ class MarlTrainer:
             self._returns[s].append(np.asarray(summary["episode_return"][s])[done].astype(np.float32))
             self._lengths[s].append(np.asarray(summary["episode_length"][s])[done].astype(np.int64))
             chunk_returns.append(self._returns[s][-1])
-        self.wall_seconds += time.perf_counter() - start
+        seconds = time.perf_counter() - start
+        self.wall_seconds += seconds
         flat = np.concatenate(chunk_returns)
+        counts = [sum(len(r) for r in per) for per in self._returns]
         metrics = {
             "chunk": self.chunk_index,
             "step": self.step,
             "loss": _float(np.mean(summary["loss"])),
             "q_tot_mean": _float(np.mean(summary["q_tot_mean"])),
             "epsilon": float(self.learner.epsilon(self.step)),
-            "episodes": int(flat.size),
-            "return_mean": _float(flat.mean()) if flat.size else None,
+            **episode_metrics(flat, np.concatenate([self._lengths[s][-1] for s in range(self.seeds)]), counts),
             "return_per_seed": [_float(r.mean()) if r.size else None for r in chunk_returns],
             "loss_per_seed": [_float(x) for x in np.asarray(summary["loss"])],
+            "seconds": seconds,
+            "sps": self.chunk_len * self.seeds / max(seconds, 1e-9),
             "wall_seconds": self.wall_seconds,
         }
         if self.game is not None:  # the value of each seed's greedy joint policy now (exact for mlp)
@@ -408,7 +412,7 @@ class MarlTrainer:
         trainer.run_keys = jnp.asarray(arrays["run_keys"])
         trainer.step = int(meta["step"])
         trainer.chunk_index = int(meta["chunk_index"])
-        trainer.metrics = list(meta["metrics"])
+        trainer.metrics = upgrade_metrics(meta["metrics"], trainer.seeds)
         trainer.wall_seconds = float(meta["wall_seconds"])
         trainer._returns, trainer._lengths = unpadded_episodes(arrays["returns"], arrays["lengths"], arrays["counts"])
         return trainer

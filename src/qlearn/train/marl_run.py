@@ -14,7 +14,7 @@ from qlearn.agents.marl.learner import MarlLearner, Problem
 from qlearn.envs.coop import CoopJaxEnv, joint_optimum, joint_policy_value
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, save_checkpoint, unflatten_tree
-from qlearn.train.run import RunBase
+from qlearn.train.run import RunBase, undiscounted_only
 
 from qlearn.train.marl_setup import MARL_FORMAT, learner_for, make_config, resolve_marl_env
 
@@ -158,10 +158,10 @@ class MarlRun(RunBase):
         self._stationary("predict")
         return np.asarray(self.learner.greedy(self._seed(seed_index), self._as_obs(obs)))
 
-    def policy(self) -> np.ndarray:
+    def greedy_policy(self) -> np.ndarray:
         """(seeds, S, n): each seed's greedy action per agent in every state of the task."""
         self._finite()
-        self._stationary("policy()")
+        self._stationary("greedy_policy()")
         return greedy_actions(self.learner, self.jax_env, self.params)
 
     def q_tot(self, seed_index: int = 0) -> np.ndarray:
@@ -209,19 +209,26 @@ class MarlRun(RunBase):
         self._finite()
         return joint_optimum(self.jax_env.game, gamma)
 
-    def evaluate(self, episodes: int | None = None, **kwargs: Any) -> np.ndarray:
-        """On a built-in task: the exact greedy return per seed (seeds,) (``gamma``, default 1);
-        on a PettingZoo env: greedy team returns of ``episodes`` episodes, (seeds, episodes)."""
-        if self.game is not None:
-            return self.greedy_return(kwargs.get("gamma", 1.0))
-        if self.env.startswith("jaxmarl:"):
-            return evaluate_jax(self, 20 if episodes is None else episodes, kwargs.get("seed"))
+    default_eval_episodes = 20
+
+    def _exact_values(self, gamma: float) -> np.ndarray:
+        """The exact team return of each seed's greedy joint policy on a built-in task."""
+        if self.game is None:
+            return super()._exact_values(gamma)
+        return self.greedy_return(gamma)
+
+    def _sample_returns(self, episodes: int, gamma: float, seed: int) -> np.ndarray:
+        """Greedy team returns (seeds, episodes), undiscounted: the jitted player on a JAX env
+        (a built-in task or JaxMARL), the host loop on a PettingZoo env."""
+        undiscounted_only(self.algo, gamma)
+        if self.game is not None or self.env.startswith("jaxmarl:"):
+            return evaluate_jax(self, episodes, seed)
         from qlearn.train.marl_host import evaluate_host
 
         env = self._host_env or resolve_marl_env(self.env)
-        return evaluate_host(self, env, 20 if episodes is None else episodes, kwargs.get("seed"))
+        return evaluate_host(self, env, episodes, seed)
 
-    def summary_extra(self) -> tuple[dict, list[str]]:
+    def _summary_extra(self) -> tuple[dict, list[str]]:
         if self.game is None:
             return {}, []
         values = self.greedy_return(1.0)

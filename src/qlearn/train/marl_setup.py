@@ -4,7 +4,6 @@ env check the CLI makes before it writes a file, the Config and the learner."""
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 
@@ -70,16 +69,6 @@ def learner_for(algo: str, config: Any, problem: Problem, total_steps: int) -> M
 
 
 def make_config(algo: str, hyperparameters: dict) -> Any:
-    from qlearn.agents.registry import get_algo
+    from qlearn.agents.registry import make_config as registry_make_config
 
-    entry = get_algo(algo)
-    names = {f.name for f in dataclasses.fields(entry.config_cls)}
-    unknown = sorted(set(hyperparameters) - names)
-    if unknown:
-        from qlearn.errors import unknown_name
-
-        raise unknown_name(f"hyperparameter of {algo}", unknown[0], names)
-    hp = dict(hyperparameters)
-    if "net_arch" in hp and isinstance(hp["net_arch"], list):
-        hp["net_arch"] = tuple(hp["net_arch"])
-    return entry.config_cls(**hp)
+    return registry_make_config(algo, hyperparameters)

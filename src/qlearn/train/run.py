@@ -10,29 +10,115 @@ import numpy as np
 
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
+from qlearn.planning.sampling import simulate_policy  # noqa: F401  (re-exported: qlearn.train.run.simulate_policy)
+from qlearn.train.contract import EVAL_SEED_OFFSET
 
 
 class RunBase:
-    """What every run has, whatever its family (the shell reads runs through this).
+    """What every run has, whatever its family: the :class:`qlearn.train.contract.Run` contract.
 
     Attributes: ``algo``, ``config`` (dict of every hyperparameter), ``seeds``, ``seed``,
     ``steps`` (env steps per seed), ``episode_returns`` / ``episode_lengths`` (seeds, E) padded
-    with NaN / -1, ``num_episodes`` (seeds,), ``metrics`` (one dict per chunk),
-    ``wall_seconds``; ``kind`` names the family. Methods: ``predict(obs, seed_index=0)`` (the
-    greedy action), ``evaluate(episodes=None, ...)`` (greedy returns per seed), ``save(dir)``
-    (``qlearn.load`` reads it back).
+    with NaN / -1, ``num_episodes`` (seeds,), ``metrics`` (one
+    :class:`~qlearn.train.contract.Metrics` dict per chunk), ``wall_seconds``; ``kind`` names
+    the family. A family implements ``_sample_returns`` (and ``_exact_values`` where its env has
+    a model); ``evaluate`` and ``evaluate_episodes`` check the arguments the same way for all.
     """
 
     kind: str = ""
+    default_eval_episodes: int = 100
+
+    # -- the contract's evaluation -------------------------------------------------------------
+    def evaluate(self, episodes: int | None = None, *, exact: bool = False, gamma: float | None = None,
+                 seed: int | None = None) -> np.ndarray:
+        """The value of each seed's learned policy from the start distribution, (seeds,).
+
+        ``exact=True``: by policy evaluation on the env's model, discounted by ``gamma`` (default:
+        the run's discount); one sentence where the env has no model. Otherwise the mean return
+        of ``episodes`` sampled episodes (default ``default_eval_episodes``), undiscounted unless
+        ``gamma`` is given, from evaluation seed ``seed`` (default: the run's seed + 1,000,003).
+        """
+        if exact:
+            if episodes is not None:
+                raise QLearnError(f"episodes={episodes!r} has no meaning with exact=True (no episodes are sampled).")
+            g = self.discount() if gamma is None else float(check_range("gamma", gamma, 0.0, 1.0))
+            return np.asarray(self._exact_values(g), np.float64)
+        return np.nanmean(self.evaluate_episodes(episodes, gamma=gamma, seed=seed), axis=1)
+
+    def evaluate_episodes(self, episodes: int | None = None, *, gamma: float | None = None,
+                          seed: int | None = None) -> np.ndarray:
+        """The returns of ``episodes`` sampled episodes of each seed's learned policy, (seeds,
+        episodes): undiscounted unless ``gamma`` is given (see :meth:`evaluate`)."""
+        n = self.default_eval_episodes if episodes is None else int(check_range("episodes", episodes, 1, None,
+                                                                                integer=True))
+        g = 1.0 if gamma is None else float(check_range("gamma", gamma, 0.0, 1.0))
+        eval_seed = self.seed + EVAL_SEED_OFFSET if seed is None else int(check_range("seed", seed, 0, None,
+                                                                                        integer=True))
+        return np.asarray(self._sample_returns(n, g, eval_seed), np.float64)
+
+    def discount(self) -> float:
+        """The run's own discount γ (its config's ``gamma``)."""
+        return float(self.config["gamma"])
+
+    def _sample_returns(self, episodes: int, gamma: float, seed: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def _exact_values(self, gamma: float) -> np.ndarray:
+        raise QLearnError(f"exact evaluation needs an env with a model (a finite MDP or game); this {self.algo} run "
+                          f"on '{self.env_label()}' has none: use run.evaluate(episodes=N) to sample episodes.")
+
+    def env_label(self) -> str:
+        env = getattr(self, "env", None)
+        return env if isinstance(env, str) else getattr(env, "name", None) or type(env).__name__
+
+    # -- the rest of the contract --------------------------------------------------------------
+    def greedy_policy(self) -> np.ndarray:
+        raise QLearnError(f"a {self.algo} run's policy is a network, not a table: use run.predict(obs) for its "
+                          "actions.")
 
     def predict(self, obs: Any, seed_index: int = 0) -> Any:
         raise NotImplementedError
 
-    def evaluate(self, episodes: int | None = None, **kwargs: Any) -> np.ndarray:
+    def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
         raise NotImplementedError
 
     def save(self, directory) -> None:
         raise NotImplementedError
+
+    def summary(self) -> dict[str, Any]:
+        """What ``qlearn train`` writes to ``summary.json`` and prints: the run's size and final
+        returns for every family, then what the family adds (exact values against the optimum,
+        exploitability, the joint optimum)."""
+        from qlearn.train.stats import final_returns
+
+        returns = np.atleast_2d(np.asarray(self.episode_returns, dtype=float))
+        finals = final_returns(returns)
+        kept = [x for x in finals if x is not None]
+        out: dict[str, Any] = {
+            "algo": self.algo, "family": self.kind, "env": self.env_label(), "seeds": int(self.seeds),
+            "steps": int(self.steps), "episodes": [int(x) for x in np.asarray(self.num_episodes)],
+            "final_return": finals, "final_return_mean": float(np.mean(kept)) if kept else None,
+            "wall_seconds": float(self.wall_seconds),
+        }
+        extra, _ = self.summary_extra()
+        out.update(extra)
+        return out
+
+    def summary_extra(self) -> tuple[dict[str, Any], list[str]]:
+        """What a family adds to :meth:`summary`, and the lines the CLI prints for it (computed
+        once per run: a game's exploitability costs a best-response solve)."""
+        cached = self.__dict__.get("_summary_extra")
+        if cached is None:
+            cached = self.__dict__["_summary_extra"] = self._summary_extra()
+        return cached
+
+    def _summary_extra(self) -> tuple[dict[str, Any], list[str]]:
+        return {}, []
+
+    def family_plots(self, directory) -> dict[str, str]:
+        """Plots a family draws beyond the learning curve and the Q-value grid, written to
+        ``directory``: {name: path} ({} when it has none)."""
+        return {}
 
 
 @dataclass
@@ -105,31 +191,50 @@ class Run(RunBase):
         v = np.max(q, axis=-1)
         return np.where(np.isfinite(v), v, 0.0)
 
-    def evaluate(self, episodes: int | None = None, *, exact: bool = False, gamma: float | None = None,
-                 seed: int = 0) -> np.ndarray:
-        """Value of each seed's greedy policy from the start distribution, (seeds,).
+    def _learner_tables(self):
+        import jax
 
-        ``exact=True`` uses exact policy evaluation on the MDP (discount ``gamma``, default the
-        run's, over the env's time limit if it has one; for the options learners, of the greedy
-        option policy run to each option's termination, from the option models); otherwise the
-        mean undiscounted return of ``episodes`` (default 100) Monte Carlo episodes of
-        ``greedy_policy()``, each cut at the time limit or 10,000 steps.
-        """
-        policies = self.greedy_policy()
-        if exact:
-            g = self.config["gamma"] if gamma is None else gamma
-            learner = getattr(self.trainer, "learner", None)
-            if learner is not None:
-                import jax
+        return self.trainer.learner, jax.device_get(self.trainer.state.learner.tables)
 
-                tables = jax.device_get(self.trainer.state.learner.tables)
-                return learner.greedy_values(self.greedy_choices(), self.mdp, g, tables=tables)
-            from qlearn.planning import evaluate_policy
+    def _exact_values(self, gamma: float) -> np.ndarray:
+        """Exact policy evaluation on the MDP (over the env's time limit if it has one) of the
+        learner's greedy policy (``greedy_values``: for the options learners, the greedy option
+        policy run to each option's termination, from the option models)."""
+        learner, tables = self._learner_tables()
+        return learner.greedy_values(self.greedy_choices(), self.mdp, gamma, tables=tables)
 
-            return np.array([evaluate_policy(self.mdp, p, gamma=g) for p in policies])
-        n = 100 if episodes is None else int(check_range("episodes", episodes, 1, None, integer=True))
-        rng = np.random.default_rng(seed)
-        return np.array([simulate_policy(self.mdp, p, n, rng).mean() for p in policies])
+    def _sample_returns(self, episodes: int, gamma: float, seed: int) -> np.ndarray:
+        """``episodes`` Monte Carlo episodes per seed of the policy ``_exact_values`` evaluates
+        (``sample_greedy_returns``), each cut at the time limit or 10,000 steps."""
+        learner, tables = self._learner_tables()
+        return learner.sample_greedy_returns(self.greedy_choices(), self.mdp, tables, episodes,
+                                             np.random.default_rng(seed), gamma)
+
+    def q_values(self, obs: Any, seed_index: int = 0) -> np.ndarray:
+        """Q(s, ·) of seed ``seed_index`` at state ``obs`` (an int) or states (an int array):
+        ``q``'s last axis (the options learners': options; UCB-Q: the first step's)."""
+        seed_index = int(check_range("seed_index", seed_index, 0, self.seeds - 1, integer=True))
+        q = np.asarray(self.q[seed_index])
+        q = q[0] if q.ndim == 3 else q
+        states = np.asarray(obs)
+        if states.dtype.kind not in "iu" or np.any(states < 0) or np.any(states >= q.shape[0]):
+            raise QLearnError(f"obs must be a state index in [0, {q.shape[0]}), got {obs!r}.")
+        return q[states]
+
+    def exact_summary(self) -> dict[str, Any]:
+        """Each seed's greedy policy evaluated exactly beside the optimum, at the run's discount
+        (``qlearn.planning.compare.exact_values``, with its value-iteration ``solution``)."""
+        cached = self.__dict__.get("_exact_summary")
+        if cached is None:
+            from qlearn.planning.compare import exact_values
+
+            gamma = self.discount()
+            cached = self.__dict__["_exact_summary"] = exact_values(
+                self.mdp, np.asarray(self.greedy_policy()), gamma, values=self.evaluate(exact=True, gamma=gamma))
+        return cached
+
+    def _summary_extra(self) -> tuple[dict[str, Any], list[str]]:
+        return {k: v for k, v in self.exact_summary().items() if k != "solution"}, []
 
     def save(self, directory) -> None:
         """Write the run (its full trainer state) to ``directory``; ``qlearn.load`` reads it."""
@@ -138,28 +243,8 @@ class Run(RunBase):
         self.trainer.checkpoint(directory)
 
 
-def simulate_policy(mdp: TabularMDP, policy: np.ndarray, episodes: int, rng: np.random.Generator,
-                    max_steps: int = 10_000) -> np.ndarray:
-    """Undiscounted returns of ``episodes`` episodes of a deterministic policy ((S,) or (H, S))."""
-    succ = mdp.successors
-    limit = mdp.time_limit or max_steps
-    if policy.ndim == 2:
-        limit = min(limit, policy.shape[0])
-    s = rng.choice(mdp.num_states, size=episodes, p=mdp.initial)
-    returns = np.zeros(episodes)
-    alive = np.ones(episodes, bool)
-    for t in range(limit):
-        if not alive.any():
-            break
-        a = policy[t, s] if policy.ndim == 2 else policy[s]
-        cum = succ.cum_prob[s, a]
-        j = np.minimum((cum <= rng.random(episodes)[:, None]).sum(axis=1), cum.shape[1] - 1)
-        r = succ.reward[s, a, j].astype(np.float64)
-        if mdp.reward_values is not None:  # a discrete reward distribution: sample it
-            r = mdp.sample_rewards(s, a, succ.next_state[s, a, j], rng.random(episodes)).astype(np.float64)
-        if mdp.reward_std is not None:
-            r = r + mdp.reward_std[s, a] * rng.standard_normal(episodes)
-        returns += np.where(alive, r, 0.0)
-        alive &= ~succ.terminates[s, a, j]
-        s = succ.next_state[s, a, j]
-    return returns
+def undiscounted_only(algo: str, gamma: float) -> None:
+    """One sentence for a discounted sampled evaluation where the sampler sums rewards as they come."""
+    if gamma != 1.0:
+        raise QLearnError(f"a {algo} run samples undiscounted returns only, got gamma={gamma!r}; leave gamma out "
+                          "(or use exact=True on an env with a model).")

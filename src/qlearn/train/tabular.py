@@ -29,12 +29,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qlearn.agents.registry import get_algo
-from qlearn.agents.tabular.base import Problem, TabularLearner, make_config
+from qlearn.agents.registry import get_algo, make_config
+from qlearn.agents.tabular.base import Problem, TabularLearner
 from qlearn.backend import prepare_for_tabular, seed_devices as _seed_devices
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, unflatten_tree
+from qlearn.train.contract import episode_metrics, upgrade_metrics
 from qlearn.train.tabular_records import arrays_from_version_1, episode_arrays, padded_transitions
 from qlearn.train.tabular_engine import STATE_FIELDS, ChunkStatic, EngineState, compiled_chunk, seed_streams
 
@@ -97,7 +98,7 @@ class TabularTrainer:
             raise QLearnError(f"algorithm '{algo}' is a {entry.family.name} algorithm, not a {self.kind} one; "
                               "use qlearn.train for it.")
         self.algo = algo
-        self.config = make_config(entry.config_cls, hyperparameters)
+        self.config = make_config(algo, hyperparameters)
         self.env, self.mdp = self._resolve_env(env)
         if steps is None and episodes is None:
             episodes = 1000
@@ -290,12 +291,11 @@ class TabularTrainer:
         metrics = {
             "chunk": self.chunk_index,
             "step": self.step,
-            "episodes": float(np.mean(np.asarray(self.state.ep_count))),
-            "chunk_episodes": int(len(rets)),
-            "mean_return": self._mean_return(rets),
-            "mean_length": float(np.mean(lens)) if len(lens) else None,
+            **episode_metrics(rets if self.agents == 1 else rets[:, 0], lens, np.asarray(self.state.ep_count)),
+            **self._agent_returns(rets),
             "seconds": elapsed,
-            "steps_per_second": taken / max(elapsed, 1e-9),
+            "sps": taken / max(elapsed, 1e-9),
+            "wall_seconds": self.wall_seconds,
         }
         # (a per-visit ε, "poly:ω", has one value per state and no value of time: not logged)
         eps = getattr(self.config, "epsilon", None)
@@ -306,8 +306,9 @@ class TabularTrainer:
         self.metrics.append(metrics)
         return metrics
 
-    def _mean_return(self, rets: np.ndarray):
-        return float(np.mean(rets)) if len(rets) else None
+    def _agent_returns(self, rets: np.ndarray) -> dict[str, Any]:
+        """What a chunk reports beyond the schema's agent-0 returns (games: every agent's)."""
+        return {}
 
     def run(self, callback=None):
         """Run chunks until the budget is spent (or ``callback`` returns False); return the Run."""
@@ -484,7 +485,7 @@ class TabularTrainer:
         trainer.state = EngineState(learner=learner, **fields)
         trainer.chunk_index = int(meta["chunk_index"])
         trainer.wall_seconds = float(meta["wall_seconds"])
-        trainer.metrics = list(meta["metrics"])
+        trainer.metrics = upgrade_metrics(meta["metrics"], trainer.seeds)
         trainer._episodes = [[arrays["episodes/seed"]], [arrays["episodes/return"]], [arrays["episodes/length"]]]
         if trainer.record:
             saved = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("transitions/")}

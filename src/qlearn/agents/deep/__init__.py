@@ -25,6 +25,7 @@ DEEP = register_family(Family(
     prepare="qlearn.backend:prepare_for_deep",
     resolve="qlearn.train.deep:resolve_env",
     check="qlearn.train.deep_setup:check_agent",
+    sweep_batching="deep",
 ))
 
 register_algo(

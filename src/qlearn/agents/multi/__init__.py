@@ -22,6 +22,7 @@ GAMES = register_family(Family(
     prepare="qlearn.backend:prepare_for_tabular",
     resolve="qlearn.train.games:resolve_game",
     check="qlearn.train.games:check_game",
+    sweep_batching="tabular",
 ))
 
 

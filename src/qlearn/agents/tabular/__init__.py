@@ -26,6 +26,7 @@ TABULAR = register_family(Family(
     default_env="gridworld",
     finite_env=True,
     prepare="qlearn.backend:prepare_for_tabular",
+    sweep_batching="tabular",
 ))
 
 

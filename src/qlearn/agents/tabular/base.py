@@ -40,7 +40,7 @@ import numpy as np
 
 from qlearn.core import exploration as ex
 from qlearn.core import schedules
-from qlearn.errors import QLearnError, check_range, unknown_name
+from qlearn.errors import check_range, unknown_name
 
 EXPLORATIONS = ("epsilon-greedy", "softmax", "ucb")
 
@@ -138,18 +138,6 @@ def config_to_dict(config: Any) -> dict[str, Any]:
             v = str(v)
         out[f.name] = v
     return out
-
-
-def make_config(config_cls: type, hyperparameters: dict[str, Any]) -> TabularConfig:
-    """Build a Config, turning unknown keyword arguments into a one-sentence error."""
-    names = {f.name for f in fields(config_cls)}
-    for key in hyperparameters:
-        if key not in names:
-            raise unknown_name("hyperparameter for this algorithm", key, names)
-    try:
-        return config_cls(**hyperparameters)
-    except TypeError as e:  # pragma: no cover - dataclass signature mismatch
-        raise QLearnError(str(e)) from None
 
 
 def f32(x: Any) -> np.ndarray:
@@ -288,6 +276,16 @@ class TabularLearner:
         from qlearn.planning import evaluate_policy
 
         return np.array([evaluate_policy(mdp, p, gamma=gamma) for p in self.actions_of(choices)])
+
+    def sample_greedy_returns(self, choices: np.ndarray, mdp, tables: dict, episodes: int, rng: np.random.Generator,
+                              gamma: float = 1.0) -> np.ndarray:
+        """Returns (discounted by ``gamma``) of ``episodes`` sampled episodes per seed of the
+        policy :meth:`greedy_values` evaluates, (seeds, episodes): ``run.evaluate(episodes)``. A
+        learner whose greedy policy is more than a table of actions (options run to termination,
+        MAXQ-Q's task stack) samples that policy here, so the sampled and exact evaluations agree."""
+        from qlearn.planning.sampling import simulate_policy
+
+        return np.stack([simulate_policy(mdp, p, episodes, rng, gamma=gamma) for p in self.actions_of(choices)])
 
     # --- helpers for updates ----------------------------------------------------------------
     def count_visit(self, tables: dict, step: Step, name: str = "n", where=True) -> tuple[dict, Any]:

@@ -191,3 +191,31 @@ class HQ(TabularLearner):
             raise QLearnError("h-q's exact value needs its tables (a run with its trainer).")
         meta, ctrl = np.asarray(tables["meta"], np.float64), np.asarray(tables["controller"], np.float64)
         return np.array([goal_greedy_value(mdp, self.obs, meta[k], ctrl[k], gamma) for k in range(len(meta))])
+
+    def sample_greedy_returns(self, choices, mdp, tables, episodes, rng, gamma=1.0):
+        """Episodes of the policy :meth:`greedy_values` evaluates: the meta-controller's greedy
+        goal, kept until an observation equals it (then the next greedy goal there), and the
+        controller's greedy action toward it, greedy ties split evenly at both levels."""
+        from qlearn.planning.goals import _greedy_probs
+        from qlearn.planning.sampling import sample_rows, simulate_with_memory
+
+        meta, ctrl = np.asarray(tables["meta"], np.float64), np.asarray(tables["controller"], np.float64)
+        S, A, obs = self.S, self.A, self.obs
+        mask = np.broadcast_to(mdp.action_mask[:, None, :], (S, self.G, A))
+
+        def sample(meta, ctrl):
+            goal_probs = _greedy_probs(meta)[obs]  # (S, G)
+            pi = _greedy_probs(ctrl[obs], mask)  # (S, G, A)
+
+            def start(s, u):
+                return sample_rows(goal_probs[s], u)
+
+            def act(s, g, u):
+                return sample_rows(pi[s, g], u), g
+
+            def observe(s2, g, u):  # the goal reached: the meta-controller chooses again
+                return np.where(obs[s2] == g, sample_rows(goal_probs[s2], u), g)
+
+            return simulate_with_memory(mdp, start, act, observe, episodes, rng, gamma)
+
+        return np.stack([sample(meta[k], ctrl[k]) for k in range(len(meta))])

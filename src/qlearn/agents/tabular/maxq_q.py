@@ -16,7 +16,10 @@ ended in s' (a primitive always; a composite where T_i(s') holds; all of them wh
 ends), updating each parent's completion on the way, so the stack's top is again a live
 composite task. ``run.q`` is (seeds, S, A): for each primitive action the value of the best
 path from the root that ends in it (−inf where none can), so its argmax is the hierarchically
-greedy action (Dietterich §4.4's polling execution), which the shell evaluates exactly.
+greedy action (Dietterich §4.4's polling execution, ``run.greedy_policy()``). The learned
+policy the shell evaluates, exactly (``run.evaluate(exact=True)``) and by sampled episodes
+(``run.evaluate(episodes=N)``), is the recursively greedy one on the task stack, how the agent
+acts (``qlearn.planning.hierarchy``); the polling policy can differ from it, and loop.
 
 Pseudo-rewards (Dietterich §4.3 and Table 4; ``Task(pseudo_reward=...)``): a hierarchy with a
 nonzero one keeps two completion tables. The private C̃(i, ·, ·) chooses task i's children,
@@ -328,3 +331,12 @@ class MaxQQ(TabularLearner):
         return np.array([recursive_greedy_value(mdp, self.hierarchy, v[k], c[k], gamma, c_tilde=ct[k])
                          for k in range(len(v))])
 
+    def sample_greedy_returns(self, choices, mdp, tables, episodes, rng, gamma=1.0):
+        """Episodes of the policy :meth:`greedy_values` evaluates, the recursively greedy one on
+        a stack of tasks (not ``run.greedy_policy()``'s polling actions)."""
+        from qlearn.planning.hierarchy import sample_recursive_greedy
+
+        v, c = np.asarray(tables["v"], np.float64), np.asarray(tables["c"], np.float64)
+        ct = np.asarray(tables["c_tilde"], np.float64) if self.pseudo else [None] * len(v)
+        return np.stack([sample_recursive_greedy(mdp, self.hierarchy, v[k], c[k], episodes, rng, gamma, c_tilde=ct[k])
+                         for k in range(len(v))])

@@ -15,7 +15,9 @@ laid out by state so each step reads one row — are arguments of the compiled p
 
 ``run.q`` is (seeds, S, O) with −inf where an option cannot start; ``run.greedy_choices()`` the
 greedy option per state; ``run.greedy_policy()`` the greedy option's action in every state (the
-greedy policy with interruption, §5 of the paper), which the shell evaluates exactly.
+greedy policy with interruption, §5 of the paper). The learned policy the shell evaluates is the
+greedy option policy without interruption (each option run to its termination): exactly from the
+option models (``greedy_values``) and by sampled episodes of it (``sample_greedy_returns``).
 """
 
 from __future__ import annotations
@@ -150,11 +152,41 @@ class OptionLearner(TabularLearner):
 
     def greedy_values(self, choices: np.ndarray, mdp, gamma: float, tables: dict | None = None) -> np.ndarray:
         """Exact value of choosing the greedy option at each decision point and running it to
-        its termination (no interruption), from the option models (one linear solve per seed)."""
+        its termination (no interruption), from the option models (one linear solve per seed);
+        over the MDP's time limit where it has one (by as many backups)."""
         from qlearn.planning.options import evaluate_option_policy, option_models
 
+        if mdp.time_limit:
+            return np.array([mdp.initial @ evaluate_option_policy(mdp, self.options, gamma, c, horizon=mdp.time_limit)
+                             for c in choices])
         model = option_models(mdp, self.options, gamma)
         return np.array([mdp.initial @ evaluate_option_policy(mdp, self.options, gamma, c, model) for c in choices])
+
+    def sample_greedy_returns(self, choices: np.ndarray, mdp, tables: dict, episodes: int, rng: np.random.Generator,
+                              gamma: float = 1.0) -> np.ndarray:
+        """Episodes of the policy :meth:`greedy_values` evaluates: at each decision point the
+        greedy option ``choices[s]`` starts and runs (its policy picking the actions) until it
+        terminates with β_o on arrival, or the episode ends; where no option can start, the
+        episode stops (its value from there is 0, as in the exact evaluation)."""
+        from qlearn.planning.sampling import sample_rows, simulate_with_memory
+
+        opts = self.options
+        live = ~mdp.terminal & opts.initiation.any(axis=0)  # (S,): decisions are taken here
+        policy, beta = opts.policy, opts.termination  # (O, S, A), (O, S)
+
+        def sample(c):
+            def act(s, m, u):
+                decide = m < 0
+                m = np.where(decide, c[s], m)  # at a decision point the greedy option starts
+                a = sample_rows(policy[m, s], u)
+                return np.where(decide & ~live[s], -1, a), m
+
+            def observe(s2, m, u):
+                return np.where(u < beta[m, s2], -1, m)
+
+            return simulate_with_memory(mdp, lambda s, u: np.full(len(s), -1), act, observe, episodes, rng, gamma)
+
+        return np.stack([sample(np.asarray(c, np.int64)) for c in choices])
 
     def actions_of(self, choices: np.ndarray) -> np.ndarray:
         greedy = np.argmax(self.options.policy, axis=2)  # (O, S): each option's (most likely) action
