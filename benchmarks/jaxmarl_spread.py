@@ -78,7 +78,7 @@ def main(argv=None) -> dict:
         base, overrides = VARIANTS.get(algo, (algo, {}))
         run = ql.train(ENV, algo=base, steps=args.steps, seeds=args.seeds, seed=0, **overrides)
         seconds = time.perf_counter() - t
-        greedy = np.asarray(run.evaluate(episodes=args.episodes, seed=1234))  # (seeds, episodes)
+        greedy = run.evaluate_episodes(args.episodes, seed=1234)  # (seeds, episodes)
         # the same episodes cut after 25 steps, as this benchmark scored them before the
         # evaluator played MPE's 26th step (docs/reproductions.md)
         first_25 = np.asarray(evaluate_jax(run, args.episodes, seed=1234, max_steps=25))

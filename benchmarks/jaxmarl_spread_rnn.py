@@ -59,7 +59,7 @@ def main(argv=None) -> dict:
         t = time.perf_counter()
         run = ql.train(ENV, algo="vdn", steps=args.steps, seeds=args.seeds, seed=0, **VARIANTS[name])
         seconds = time.perf_counter() - t
-        greedy = np.asarray(run.evaluate(episodes=args.episodes, seed=1234))  # (seeds, episodes)
+        greedy = run.evaluate_episodes(args.episodes, seed=1234)  # (seeds, episodes)
         returns = run.episode_returns
         last = [float(np.nanmean(r[np.isfinite(r)][-1000:])) for r in returns]
         result["learners"][name] = {

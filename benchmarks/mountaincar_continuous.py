@@ -49,7 +49,7 @@ def train_with_evals(env: str, seeds: int, steps: int, every: int, episodes: int
         clock += dt
         run = trainer.result()
         n = 20 if trainer.done else episodes
-        greedy = run.evaluate(episodes=n, seed=10_000 + trainer.step).mean(axis=1)
+        greedy = run.evaluate(episodes=n, seed=10_000 + trainer.step)
         evals.append({"step": trainer.step, "train_seconds": round(clock, 1), "episodes": n,
                       "greedy_per_seed": [round(float(x), 2) for x in greedy]})
         print(env, json.dumps(evals[-1]), flush=True)

@@ -51,7 +51,7 @@ def main(argv=None) -> dict:
     run = ql.train("Pendulum-v1", algo=args.algo, steps=args.steps, seeds=args.seeds, seed=args.seed,
                    chunk_steps=2000, callback=progress, **hp)
     train_seconds = time.perf_counter() - start
-    greedy = ql.evaluate(run, episodes=args.episodes).mean(axis=1)
+    greedy = ql.evaluate(run, episodes=args.episodes)
     result = {
         "algo": args.algo, "env": "Pendulum-v1", "steps": args.steps, "seeds": args.seeds, "seed": args.seed,
         "config": run.config, "greedy_mean_per_seed": [float(x) for x in greedy],

@@ -78,7 +78,7 @@ def exploitability_table(game, steps: int, seeds: int) -> list[dict]:
                      "won_vs_random_mean": float(np.mean(table3["won_vs_random"])),
                      "won_vs_hand_built_mean": float(np.mean(table3["won_vs_hand_built"])),
                      "won_vs_best_response_mean": float(np.mean(table3["won_vs_best_response"])), **table3,
-                     "seconds": round(time.perf_counter() - t, 1), "steps_per_second": run.metrics[-1]["steps_per_second"]})
+                     "seconds": round(time.perf_counter() - t, 1), "steps_per_second": run.metrics[-1]["sps"]})
         print(json.dumps(rows[-1]), flush=True)
     uniform = [np.full((game.num_states, 5), 0.2)] * 2
     rows.append({"label": "uniform random", "worst_case_mean": float(exploitability(game, uniform, 0.9).worst_case[0, 0]),

@@ -58,7 +58,7 @@ def grid_curves(algo: str, hp: dict, runs: int) -> dict:
     while not trainer.done:
         m = trainer.run_chunk()
         if m["chunk_episodes"]:
-            finished += m["mean_return"] * m["chunk_episodes"]
+            finished += m["return_mean"] * m["chunk_episodes"]
         total = finished + float(np.sum(np.asarray(trainer.state.ep_return, np.float64)))
         reward.append((total - before) / (runs * WINDOW))
         before = total

@@ -25,13 +25,17 @@ def make(name: str, /, **kwargs):
     return _make(name, **kwargs)
 
 
-def solve(env, gamma: float = 0.99, **kwargs):
+def solve(env, gamma: float | None = None, **kwargs):
     """Exact Q*, V* and an optimal policy by value iteration (``qlearn.planning.solve``); with
     ``options=`` (and ``primitives=True``), the optimal option values by SMDP value iteration;
     for a two-player zero-sum Markov game, its minimax values and strategies by Shapley value
-    iteration (``qlearn.planning.games.shapley``)."""
+    iteration (``qlearn.planning.games.shapley``). ``gamma``: the env's own discount where it
+    defines one, else 0.9 (``qlearn.planning.DEFAULT_GAMMA``)."""
+    from qlearn.planning._common import discount_of
+
     if isinstance(env, str):
         env = make(env)
+    gamma = discount_of(env, gamma)
     if hasattr(env, "to_game"):
         from qlearn.planning.games import shapley
 
@@ -50,19 +54,24 @@ def sweep(env=None, algo: str = "q-learning", **kwargs):
     return _sweep(env, algo, **kwargs)
 
 
-def exploitability(game, policies, gamma: float = 0.9):
+def exploitability(game, policies, gamma: float | None = None):
     """Exactly how far learned policies (or a multi-agent run) are from an equilibrium: each
-    agent's value against an exact best response (``qlearn.planning.games.exploitability``)."""
+    agent's value against an exact best response (``qlearn.planning.games.exploitability``).
+    ``gamma``: the run's discount when ``policies`` is a run, else the game's, else 0.9."""
     from qlearn.planning.games import exploitability as _exploitability
 
     return _exploitability(game, policies, gamma)
 
 
-def evaluate_policy(env, policy, gamma: float = 1.0, **kwargs):
-    """Exact expected return of ``policy`` from the start distribution."""
+def evaluate_policy(env, policy, gamma: float | None = None, **kwargs):
+    """Exact expected discounted return of ``policy`` from the start distribution (``gamma``: the
+    env's own discount where it defines one, else 0.9, as :func:`solve`)."""
     from qlearn.planning import evaluate_policy as _evaluate_policy
+    from qlearn.planning._common import discount_of
 
-    return _evaluate_policy(env, policy, gamma=gamma, **kwargs)
+    if isinstance(env, str):
+        env = make(env)
+    return _evaluate_policy(env, policy, gamma=discount_of(env, gamma), **kwargs)
 
 
 def from_gymnasium(env):

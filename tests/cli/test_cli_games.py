@@ -35,7 +35,8 @@ def test_train_minimax_q_on_soccer_reports_exploitability(cli):
     np.testing.assert_allclose(data["exploitability"], run.exploitability().gain, atol=1e-12)
     assert json.loads(Path("soccer/config.json").read_text())["algo_kind"] == "games"
     ev = cli("eval", "soccer", "--json").json()
-    assert ev["mode"] == "exact" and ev["exploitability"] == data["exploitability"]
+    assert ev["mode"] == "sampled" and ev["exploitability"] == data["exploitability"]  # the extras in either mode
+    assert cli("eval", "soccer", "--exact", "--json").json()["greedy_value"] == run.evaluate(exact=True).tolist()
 
 
 @pytest.mark.parametrize("args, fragments", [

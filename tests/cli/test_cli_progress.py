@@ -10,10 +10,10 @@ def test_si_numbers_fit_a_narrow_terminal():
 def test_progress_shows_steps_episodes_return_and_rate_on_stderr(capsys):
     progress = Progress(budget={"steps": 30_000, "episodes": None}, seeds=2, enabled=True, label="q-learning")
     with progress:
-        # tabular chunk metrics: "episodes" is the running mean per seed
-        progress.update(None, {"step": 10_000, "episodes": 2500.0, "chunk_episodes": 5000, "mean_return": 0.5})
+        # the metrics schema: "episodes" is the running count per seed, in every family
+        progress.update(None, {"step": 10_000, "episodes": 2500.0, "chunk_episodes": 5000, "return_mean": 0.5})
         progress._first_step = (progress._first_step[0], progress._first_step[1] - 1.0)  # one second ago
-        progress.update(None, {"step": 30_000, "episodes": 7400.0, "chunk_episodes": 9800, "mean_return": 0.97})
+        progress.update(None, {"step": 30_000, "episodes": 7400.0, "chunk_episodes": 9800, "return_mean": 0.97})
     captured = capsys.readouterr()
     assert captured.out == ""
     line = captured.err.strip().splitlines()[-1]
@@ -29,10 +29,20 @@ def test_disabled_progress_prints_nothing(capsys):
     assert capsys.readouterr() == ("", "")
 
 
-def test_deep_chunks_count_their_own_episodes(capsys):
-    progress = Progress(budget={"steps": 2000, "episodes": None}, seeds=2, enabled=True, label="dqn")
+def test_the_progress_of_a_real_deep_run_counts_episodes_per_seed(capsys):
+    """The bar shows what a deep trainer's metrics say: episodes finished per seed so far (the
+    deep trainer counted them per chunk over all seeds, which the bar had to guess)."""
+    from qlearn.train.deep import DeepTrainer
+
+    trainer = DeepTrainer("CartPole-v1", "dqn", steps=400, seeds=2, chunk_steps=200, net_arch=(8,), batch_size=8,
+                          learning_starts=50)
+    progress = Progress(budget={"steps": 400, "episodes": None}, seeds=2, enabled=True, label="dqn")
     with progress:
-        progress.update(None, {"step": 1000, "episodes": 30, "return_mean": 9.5})
-        progress.update(None, {"step": 2000, "episodes": 10, "return_mean": 50.0})
+        records = [trainer.run_chunk(), trainer.run_chunk()]
+        for r in records:
+            progress.update(trainer, r)
+    counts = trainer.episode_arrays()[2]
+    assert records[-1]["episodes"] == counts.mean()
+    assert records[0]["chunk_episodes"] + records[1]["chunk_episodes"] == counts.sum()
     line = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "20 ep" in line and "return 50" in line  # (30 + 10) episodes over 2 seeds
+    assert f"{counts.mean():.0f} ep" in line and "400 steps" in line

@@ -70,7 +70,7 @@ def test_interrupt_then_resume_is_bit_identical(cli, monkeypatch):
         return [json.loads(x) for x in Path(d, "metrics.jsonl").read_text().splitlines()]
 
     def strip(rec):  # timings differ between runs; everything else must not
-        return {k: v for k, v in rec.items() if k not in ("seconds", "steps_per_second", "wall_seconds")}
+        return {k: v for k, v in rec.items() if k not in ("seconds", "sps", "wall_seconds")}
 
     assert [strip(x) for x in lines("parts")] == [strip(x) for x in lines("whole")]
     summary = {k: v for k, v in json.loads(Path("parts/summary.json").read_text()).items()}

@@ -203,7 +203,7 @@ def test_seeds_differ_same_seed_identical_and_bounds(algo):
     assert run.predict(np.zeros(1, np.float32)).shape == (1,)
     m = run.metrics[-1]
     assert m["step"] == 300 and m["noise_std"] == pytest.approx(0.1) and m["episodes"] == 300
-    assert run.evaluate(episodes=4).shape == (2, 4)
+    assert run.evaluate_episodes(4).shape == (2, 4)
 
 
 def test_checkpoint_resume_is_bit_identical_and_run_round_trips(tmp_path):
@@ -261,7 +261,7 @@ def test_host_loop_gymnasium_pendulum_resumes_bit_identically(tmp_path):
     log = full.host.action_log()
     assert log.dtype == np.float32 and log.shape == (80, 1, 1) and np.all(np.abs(log) <= 2.0)
     assert np.all(np.abs(run.predict(np.array([[1.0, 0.0, 8.0], [-1.0, 0.0, -8.0]]))) <= 2.0)
-    returns = run.evaluate(episodes=2)
+    returns = run.evaluate_episodes(2)
     assert returns.shape == (1, 2) and np.all(returns < 0)
 
 

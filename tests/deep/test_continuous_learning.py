@@ -31,5 +31,5 @@ def test_learns_to_hit_the_target(algo, tol, extra):
     for s in range(2):
         err = np.max(np.abs(run.predict(TARGETS, seed_index=s) - TARGETS))
         assert err < tol, (s, err)
-    returns = ql.evaluate(run, episodes=50).mean(axis=1)
+    returns = ql.evaluate(run, episodes=50)
     assert np.all(returns > -0.01), returns

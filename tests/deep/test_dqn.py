@@ -90,7 +90,7 @@ def test_seeds_differ_and_same_seed_is_identical():
     assert run.predict(np.zeros((3, 4)), seed_index=1).shape == (3,)
     with pytest.raises(QLearnError, match="obs must have shape"):
         run.predict(np.zeros(5))
-    returns = run.evaluate(episodes=3)
+    returns = run.evaluate_episodes(3)
     assert returns.shape == (2, 3) and np.all(returns >= 8)
 
 
@@ -184,7 +184,7 @@ def test_pqn_runs_and_seeds_differ():
     )
     assert len(run.metrics) == 2 and run.metrics[-1]["loss"] is not None
     assert any(not np.array_equal(a, b) for a, b in zip(_leaves(run, 0), _leaves(run, 1)))
-    assert run.evaluate(episodes=2).shape == (2, 2)
+    assert run.evaluate_episodes(2).shape == (2, 2)
 
 
 @pytest.mark.parametrize("extra", [dict(double=False), dict(double=True), dict(distributional=True, v_min=0.0, v_max=20.0)])
@@ -251,7 +251,7 @@ def test_runs_on_unnamed_jax_envs_evaluate_on_their_own_env():
     kw = dict(steps=200, chunk_steps=200, net_arch=(8,), buffer_size=200, learning_starts=100, batch_size=8,
               train_freq=4, gradient_steps=1)
     run = train_deep(ql.make("chain-jax", step_reward=0.0), "dqn", **kw)
-    free = run.evaluate(episodes=8)
+    free = run.evaluate_episodes(8)
     run._env_handle = resolve_env(ql.make("chain-jax", step_reward=-1.0))
-    costly = run.evaluate(episodes=8)
+    costly = run.evaluate_episodes(8)
     assert np.all(free >= 0) and np.all(costly < free + 1e-6) and np.any(costly < 0)

@@ -80,7 +80,7 @@ def test_gymnasium_by_name_trains_and_evaluates():
         batch_size=16, train_freq=4, gradient_steps=1,
     )
     assert run.env == "gymnasium:CartPole-v1" and run.metrics[-1]["loss"] is not None
-    assert run.evaluate(episodes=2).shape == (2, 2)
+    assert run.evaluate_episodes(2).shape == (2, 2)
     assert run.predict(np.zeros(4, np.float32)) in (0, 1)
 
 

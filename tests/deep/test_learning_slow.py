@@ -22,7 +22,7 @@ def test_dqn_host_loop_learns_cartpole():
     """The same agent through the Gymnasium host loop (its own env randomness, so other runs
     than the jitted seeds): at least 2 of 3 seeds reach 475."""
     run = train_deep("gymnasium:CartPole-v1", "dqn", steps=50_000, seeds=3, seed=0)
-    returns = run.evaluate(20).mean(axis=1)
+    returns = run.evaluate(20)
     assert (returns >= 475).sum() >= 2, returns
 
 

@@ -141,7 +141,7 @@ def test_a_box_action_agent_runs_in_the_host_loop_and_resumes(mean_action_algo, 
     assert run.predict(np.zeros(3, np.float32)).shape == (1,)
     with pytest.raises(Exception, match="no Q-values"):
         run.q_values(np.zeros(3, np.float32))
-    assert run.evaluate(episodes=2).shape == (2, 2)
+    assert run.evaluate_episodes(2).shape == (2, 2)
 
     part = DeepTrainer("gymnasium:Pendulum-v1", mean_action_algo, **kw)
     part.run_chunk()

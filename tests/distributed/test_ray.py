@@ -103,7 +103,7 @@ def test_unschedulable_actors_error_in_bounded_time(local_ray):
 @pytest.mark.slow
 def test_learns_cartpole_on_two_cpus(local_ray):
     run = ql.train("CartPole-v1", algo="apex-dqn", actors=2, steps=20_000, seed=0)
-    returns = run.evaluate(10)
+    returns = run.evaluate_episodes(10)
     assert returns.shape == (1, 10) and returns.mean() >= 195, returns
 
 

@@ -36,10 +36,10 @@ def test_train_save_load_evaluate(tmp_path):
     run = ql.train(NAME, algo="qmix", steps=300, seeds=2, learning_starts=50, batch_size=16, net_arch=(16,))
     assert run.env == NAME and list(run.num_episodes) == [11, 11]  # 26-step episodes
     assert np.all(run.episode_returns < 0) and np.all(run.episode_lengths == 26)
-    ev = run.evaluate(3)
+    ev = run.evaluate_episodes(3)
     assert ev.shape == (2, 3) and np.all(ev < 0)
     run.save(tmp_path / "r")
-    np.testing.assert_allclose(ql.load(tmp_path / "r").evaluate(3), ev, rtol=1e-6)
+    np.testing.assert_allclose(ql.load(tmp_path / "r").evaluate_episodes(3), ev, rtol=1e-6)
     with pytest.raises(QLearnError, match="no exact oracle"):
         run.greedy_return()
 
@@ -76,7 +76,7 @@ def test_rnn_agents_replay_26_step_episodes(tmp_path):
     store = t.carry.buffer.storage
     np.testing.assert_array_equal(np.asarray(store.mask[:, :10]), 1.0)  # every episode fills all 26 steps
     assert int(np.asarray(t.carry.buffer.size)[0]) == 10
-    ev = run.evaluate(2)
+    ev = run.evaluate_episodes(2)
     assert ev.shape == (2, 2) and np.all(ev < 0)
     with pytest.raises(QLearnError, match="recurrent"):
         run.predict(np.zeros((3, 18)))

@@ -22,11 +22,11 @@ def test_host_loop_on_the_two_step_export(tmp_path):
     assert run.metrics[-1]["loss"] is not None and run.metrics[-1]["loss"] > 0
     # only the second step pays, so the largest |reward| is the largest episode return
     assert max(m["reward_abs_max"] for m in run.metrics) == np.nanmax(run.episode_returns)
-    ev = run.evaluate(2)
+    ev = run.evaluate_episodes(2)
     assert ev.shape == (2, 2) and set(np.unique(ev)) <= {0.0, 1.0, 7.0, 8.0}
     run.save(tmp_path / "r")
     loaded = ql.load(tmp_path / "r")
-    np.testing.assert_array_equal(loaded.evaluate(2), ev)
+    np.testing.assert_array_equal(loaded.evaluate_episodes(2), ev)
     np.testing.assert_array_equal(loaded.predict(np.eye(3)[[0, 0]]), run.predict(np.eye(3)[[0, 0]]))
 
 
@@ -151,7 +151,7 @@ def test_host_loop_rnn_agents_learn_the_two_step_export_and_resume_mid_episode(t
     whole = MarlTrainer("pettingzoo:two-step", "qmix", **kw)
     assert whole.episode_len == 2
     whole_run = whole.train()
-    np.testing.assert_array_equal(whole_run.evaluate(3), np.full((2, 3), 8.0))
+    np.testing.assert_array_equal(whole_run.evaluate_episodes(3), np.full((2, 3), 8.0))
     ring = whole.carry.agent.buffer
     assert int(np.asarray(ring.size)[0]) == 751  # two chunks of 751 steps: 751 episodes of 2 steps
     np.testing.assert_array_equal(np.asarray(ring.storage.mask[0, :751]), 1.0)

@@ -229,10 +229,10 @@ def test_played_greedy_return_equals_policy_evaluation_for_mlp_agents():
 
 # -- the run ---------------------------------------------------------------------------------
 def test_run_methods_of_a_state_policy_refuse_recurrent_agents(rnn_run, tmp_path):
-    for call in (rnn_run.policy, rnn_run.q_tot, lambda: rnn_run.predict(0), lambda: rnn_run.q_values(0)):
+    for call in (rnn_run.greedy_policy, rnn_run.q_tot, lambda: rnn_run.predict(0), lambda: rnn_run.q_values(0)):
         with pytest.raises(QLearnError, match="recurrent .* use run.greedy_return"):
             call()
-    np.testing.assert_array_equal(rnn_run.evaluate(), rnn_run.greedy_return())
+    np.testing.assert_array_equal(rnn_run.evaluate(exact=True, gamma=1.0), rnn_run.greedy_return())
     assert rnn_run.summary_extra()[0]["seeds_optimal"] == SEEDS
     rnn_run.save(tmp_path / "run")
     loaded = ql.load(tmp_path / "run")

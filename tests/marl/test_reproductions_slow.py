@@ -35,7 +35,7 @@ def test_greedy_joint_returns(env, steps, expected):
 def test_host_loop_qmix_gets_8_on_the_two_step_export():
     run = ql.train("pettingzoo:two-step", algo="qmix", steps=3000, seeds=2, learning_rate=5e-3, net_arch=(32,),
                    target_update_interval=50, **FULL)
-    np.testing.assert_array_equal(run.evaluate(3), np.full((2, 3), 8.0))
+    np.testing.assert_array_equal(run.evaluate_episodes(3), np.full((2, 3), 8.0))
 
 
 @pytest.mark.parametrize("algo", ["idqn", "vdn", "qmix"])

@@ -53,8 +53,8 @@ def test_run_shape_and_exact_greedy_return(finished):
     values = run.greedy_return()
     assert values.shape == (3,) and set(values) <= {0.0, 1.0, 7.0, 8.0}
     assert run.optimal_return() == 8.0
-    np.testing.assert_array_equal(run.evaluate(), values)
-    assert run.policy().shape == (3, 3, 2)
+    np.testing.assert_array_equal(run.evaluate(exact=True, gamma=1.0), values)
+    assert run.greedy_policy().shape == (3, 3, 2)
     assert run.q_tot().shape == (3, 2, 2)
     assert run.predict(0).shape == (2,)
     assert [m["step"] for m in run.metrics] == [200, 400, 600]

@@ -188,3 +188,28 @@ def test_more_error_paths():
         solve(loop_mdp(1e308), 1.0)
     with pytest.raises(QLearnError, match="actions or action probabilities"):
         evaluate_policy(make("gridworld"), [[0, 1], [0]], 0.9)
+
+
+def test_one_discount_default_the_envs_own_else_0_9():
+    """``ql.solve``, ``ql.evaluate_policy``, ``qlearn solve`` and the tabular learners take the
+    env's own ``gamma`` where it has one, else 0.9 (they defaulted to 0.99, 1.0 and 0.9)."""
+    import qlearn as ql
+    from qlearn.planning import DEFAULT_GAMMA
+
+    grid = ql.make("gridworld")
+    assert DEFAULT_GAMMA == 0.9
+    assert ql.solve(grid).value == pytest.approx(0.81)  # γ² from the start
+    assert ql.evaluate_policy(grid, ql.solve(grid).policy) == pytest.approx(0.81)
+
+    class Discounted:  # a finite env that carries its own discount, as the application envs do
+        gamma = 0.5
+
+        def to_mdp(self):
+            return grid.to_mdp()
+
+    env = Discounted()
+    assert ql.solve(env).value == pytest.approx(0.25) and ql.solve(env, gamma=0.9).value == pytest.approx(0.81)
+    assert ql.evaluate_policy(env, ql.solve(grid).policy) == pytest.approx(0.25)
+    run = ql.train(env, episodes=20, seeds=1)
+    assert run.config["gamma"] == 0.5 and run.discount() == 0.5
+    assert ql.train(env, episodes=20, seeds=1, gamma=0.8).config["gamma"] == 0.8

@@ -33,10 +33,10 @@ def _import(path: str) -> Any:
 class Family:
     """What the shell needs to know about a family of algorithms.
 
-    ``trainer`` is ``"module:Class"`` of the family's trainer. Its constructor takes
-    ``(env, algo, *, steps, episodes, seeds, seed, **options_and_hyperparameters)``; it has
-    ``run_chunk() -> dict``, ``done``, ``step``, ``run(callback) -> run``, ``result()``,
-    ``checkpoint(dir)``, ``restore(dir)`` and ``from_checkpoint(meta, arrays)``; its checkpoints
+    ``trainer`` is ``"module:Class"`` of the family's trainer, a
+    :class:`qlearn.train.trainer.TrainerBase` meeting the trainer protocol of that module
+    (``run_chunk``, ``done``, ``step``, ``run(callback)``, ``result``, ``checkpoint(dir)``,
+    ``restore(dir, env=None, callback=None)``, ``load_run(dir, meta, arrays)``); its checkpoints
     record ``"kind": <family name>``. ``prepare`` (``"module:function"``, optional) is called with
     the seed count before the env is resolved, while JAX's backend may still be configured.
     """

@@ -21,7 +21,8 @@ def cmd_solve(argv: list[str]) -> int:
     p = simple_parser("qlearn solve", "Solve a finite environment exactly (value iteration): V*, Q*, π*; "
                       "a game: its equilibria (matrix games) or minimax values (zero-sum Markov games).")
     p.add_argument("env", nargs="?", default=DEFAULT_ENV, metavar="ENV", help=f"environment (default: {DEFAULT_ENV})")
-    p.add_argument("--gamma", type=float, default=0.9, metavar="X", help="discount factor in [0, 1] (default: 0.9)")
+    p.add_argument("--gamma", type=float, default=None, metavar="X",
+                   help="discount factor in [0, 1] (default: the env's own, else 0.9)")
     add_layout_flags(p)
     p.add_argument("--env-arg", action="append", default=[], metavar="KEY=VALUE", help="keyword argument for the environment")
     p.add_argument("--plot", default=None, metavar="PNG", help="also draw V* and π* to this PNG (grid worlds)")
@@ -30,8 +31,12 @@ def cmd_solve(argv: list[str]) -> int:
     p.add_argument("--primitives", action="store_true", help="with --options: the primitive actions too")
     args = p.parse_args(argv)
     out = Output(json_mode=args.json)
-    check_range("--gamma", args.gamma, 0.0, 1.0)
+    if args.gamma is not None:
+        check_range("--gamma", args.gamma, 0.0, 1.0)
     env, env_name = build_env(args)
+    from qlearn.planning import discount_of
+
+    args.gamma = discount_of(env, args.gamma)
     if hasattr(env, "to_game"):
         from qlearn.cli.solve_game import solve_game
 

@@ -43,11 +43,12 @@ from qlearn.backend import prepare_for_deep
 from qlearn.distributed import cluster
 from qlearn.distributed.apex import ActorWorker, ReplayServer, values_of
 from qlearn.distributed.config import ApexConfig, actor_epsilons, dqn_config
-from qlearn.errors import QLearnError, QLearnWarning, check_range
+from qlearn.errors import QLearnError, QLearnWarning
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.train import compile as _compile
 from qlearn.train.compile import jit
-from qlearn.train.contract import episode_metrics, upgrade_metrics
+from qlearn.train.contract import episode_metrics
+from qlearn.train.trainer import TrainerBase
 from qlearn.train.deep import DeepRun, resolve_env
 from qlearn.train.deep_run import run_from_checkpoint
 from qlearn.train.deep_setup import agent_builder
@@ -86,25 +87,19 @@ class ApexRun(DeepRun):
         save_checkpoint(directory, {**meta, "kind": "distributed", "apex_format": APEX_FORMAT, "apex": self.apex}, arrays)
 
 
-class ApexTrainer:
+class ApexTrainer(TrainerBase):
     """Ape-X DQN over Ray; see the module docstring."""
 
     def __init__(self, env: Any, algo: str = "apex-dqn", *, steps: int | None = None, seeds: int = 1, seed: int = 0,
                  callback: Callable[[Any, dict], Any] | None = None, chunk_steps: int | None = None,
                  **hyperparameters: Any) -> None:
         prepare_for_deep(1)
-        if steps is None:
-            raise QLearnError("steps must be given for apex-dqn (env steps of all actors together), got None.")
-        self.steps = check_range("steps", steps, 1, integer=True)
         if seeds != 1:
             raise QLearnError(f"seeds must be 1 for apex-dqn (its actors are its parallelism; run it again for "
                               f"another seed), got {seeds!r}.")
-        self.seeds, self.seed = 1, check_range("seed", seed, 0, integer=True)
-        self.chunk_steps = check_range("chunk_steps", DEFAULT_CHUNK_STEPS if chunk_steps is None else chunk_steps, 1,
-                                       integer=True)
-        if callback is not None and not callable(callback):
-            raise QLearnError(f"callback must be callable or None, got {callback!r}.")
-        self.callback, self.algo = callback, algo
+        self._check_budget("apex-dqn (env steps of all actors together)", steps, seeds, seed, chunk_steps,
+                           DEFAULT_CHUNK_STEPS, callback)
+        self.algo = algo
         self.config = make_apex_config(hyperparameters)
         self.env = resolve_env(env)
         self.learner_config = dqn_config(self.config)
@@ -124,7 +119,6 @@ class ApexTrainer:
         self.returns: list[float] = []
         self.lengths: list[int] = []
         self.wall_seconds = 0.0
-        self.stopped = False
         self._initial_replay: dict | None = None
         self._ray = None
         self._unanswered = False  # the cluster stopped answering: close() asks it nothing more
@@ -322,24 +316,7 @@ class ApexTrainer:
             "actors_replaced": self.replaced,
             "wall_seconds": self.wall_seconds,
         }
-        self.metrics.append(metrics)
-        if self.callback is not None and self.callback(self, metrics) is False:
-            self.stopped = True
-        return metrics
-
-    def run(self, callback: Callable[[Any, dict], Any] | None = None) -> ApexRun:
-        if callback is not None:
-            if not callable(callback):
-                raise QLearnError(f"callback must be callable or None, got {callback!r}.")
-            self.callback = callback
-        try:
-            while not self.done:
-                self.run_chunk()
-        finally:
-            self.close()
-        return self.result()
-
-    train = run
+        return self._book_metrics(metrics)
 
     # -- results -------------------------------------------------------------------------------
     def result(self) -> ApexRun:
@@ -398,6 +375,6 @@ class ApexTrainer:
         trainer.run_key = jnp.asarray(arrays["run_key"])
         trainer.returns, trainer.lengths = list(map(float, arrays["returns"])), list(map(int, arrays["lengths"]))
         trainer.env_steps, trainer.rounds = int(meta["step"]), int(meta["rounds"])
-        trainer.replaced, trainer.chunk_index = int(meta["replaced"]), int(meta["chunk_index"])
-        trainer.metrics, trainer.wall_seconds = upgrade_metrics(meta["metrics"], 1), float(meta["wall_seconds"])
+        trainer.replaced = int(meta["replaced"])
+        trainer._restore_common(meta, arrays)
         return trainer

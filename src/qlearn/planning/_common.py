@@ -27,6 +27,19 @@ def as_mdp(env_or_mdp: Any) -> TabularMDP:
     return mdp
 
 
+DEFAULT_GAMMA = 0.9  # the introduction's discount; one default for every solver, evaluator and finite learner
+
+
+def discount_of(env: Any, gamma: Any = None) -> float:
+    """The discount to use: ``gamma`` when given, else the env's own ``gamma`` where it defines
+    one (an application env carries its field's), else :data:`DEFAULT_GAMMA`; ``env`` may also be
+    a run (its ``discount()``)."""
+    if gamma is None:
+        own = getattr(env, "discount", None)
+        gamma = own() if callable(own) else getattr(env, "gamma", None)
+    return check_gamma(DEFAULT_GAMMA if gamma is None else gamma)
+
+
 def check_gamma(gamma: Any) -> float:
     return check_range("gamma", gamma, 0.0, 1.0)
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from qlearn.core.zero_sum import solve_numpy
 from qlearn.errors import QLearnError
-from qlearn.planning._common import check_gamma
+from qlearn.planning._common import check_gamma, discount_of
 
 _TOL = 1e-10
 
@@ -51,12 +51,12 @@ def _sweep_limit(gamma: float, tol: float, scale: float = 1.0) -> int:
     return int(np.ceil(np.log(threshold) / np.log(gamma))) + 50
 
 
-def shapley(game: Any, gamma: float = 0.9, tol: float = 1e-10, max_iterations: int | None = None) -> GameSolution:
+def shapley(game: Any, gamma: float | None = None, tol: float = 1e-10, max_iterations: int | None = None) -> GameSolution:
     """Minimax values and strategies of a two-player zero-sum Markov game (see the module)."""
     game = as_game(game)
     if not game.zero_sum:
         raise QLearnError(f"game '{game.name}' is not two-player zero-sum; Shapley value iteration needs one.")
-    gamma = check_gamma(gamma)
+    gamma = discount_of(game, gamma)
     if gamma >= 1.0:
         raise QLearnError("gamma must be below 1 for Shapley value iteration on a game, got 1.0.")
     r = game.mean_rewards[0]  # (S, A, B)
@@ -162,7 +162,7 @@ class Exploitability(NamedTuple):
     reference: np.ndarray  # (n,) the game value (zero-sum) or (seeds, n) the policies' own values
 
 
-def exploitability(game: Any, policies, gamma: float = 0.9) -> Exploitability:
+def exploitability(game: Any, policies, gamma: float | None = None) -> Exploitability:
     """How far learned policies are from an equilibrium, exactly (see the module docstring).
 
     ``policies`` is one ``(seeds?, S, A_i)`` array per agent, or a run of a multi-agent learner
@@ -170,6 +170,7 @@ def exploitability(game: Any, policies, gamma: float = 0.9) -> Exploitability:
     other plays a best response to it, and ``gain[k, i] = game value_i - worst_case[k, i] >= 0``
     (0: the policy is a minimax policy). For general-sum games, ``gain[k, i]`` is what agent i
     would win by deviating to a best response while the others keep their policies."""
+    gamma = discount_of(policies if hasattr(policies, "discount") else game, gamma)  # a run: its discount
     game = as_game(game)
     if hasattr(policies, "policies"):
         policies = policies.policies()

@@ -27,10 +27,10 @@ import numpy as np
 
 from qlearn.agents.deep.common import config_dict
 from qlearn.backend import prepare_for_deep, seed_devices
-from qlearn.errors import QLearnError, check_range
+from qlearn.errors import QLearnError
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.train.compile import COMPILER_OPTIONS, jit, jit_once
-from qlearn.train.contract import episode_metrics, upgrade_metrics
+from qlearn.train.contract import episode_metrics
 from qlearn.train.deep_driver import PendingInit, cached_jax_driver, derive_keys, make_jax_driver
 from qlearn.train.deep_eval import evaluate_deep, make_greedy_evaluator
 from qlearn.train.deep_run import DEEP_FORMAT, DeepRun, run_from_checkpoint
@@ -38,7 +38,7 @@ from qlearn.train.deep_setup import (
     EnvHandle, agent_builder, build_agent, make_config, program_key, resolve_env, run_time_values,
 )
 from qlearn.train.host import HostDriver
-from qlearn.train.stats import padded_episodes, unpadded_episodes
+from qlearn.train.trainer import TrainerBase
 
 DEFAULT_CHUNK_STEPS = 10_000
 # A cold start (neither of the run's jitted programs compiled yet, one device) compiles the init
@@ -52,7 +52,7 @@ def _float(x: Any) -> float | None:
     return None if math.isnan(x) else x
 
 
-class DeepTrainer:
+class DeepTrainer(TrainerBase):
     """Chunked training of a deep agent over ``seeds`` seeds.
 
     ``run_chunk() -> dict`` runs one chunk (``chunk_steps`` env steps per seed) and returns its
@@ -77,16 +77,7 @@ class DeepTrainer:
             steps = hyperparameters.pop("n_timesteps", None)
         else:
             hyperparameters.pop("n_timesteps", None)
-        if steps is None:
-            raise QLearnError("steps must be given for deep algorithms (env steps per seed), got None.")
-        self.steps = check_range("steps", steps, 1, integer=True)
-        self.seeds = check_range("seeds", seeds, 1, integer=True)
-        self.seed = check_range("seed", seed, 0, integer=True)
-        chunk_steps = DEFAULT_CHUNK_STEPS if chunk_steps is None else chunk_steps
-        self.chunk_steps = check_range("chunk_steps", chunk_steps, 1, integer=True)
-        if callback is not None and not callable(callback):
-            raise QLearnError(f"callback must be callable or None, got {callback!r}.")
-        self.callback = callback
+        self._check_budget("deep algorithms (env steps per seed)", steps, seeds, seed, chunk_steps, DEFAULT_CHUNK_STEPS, callback)
         self.algo = algo
         self.config = make_config(algo, hyperparameters)
         self.env = resolve_env(env)
@@ -101,10 +92,8 @@ class DeepTrainer:
         self.vec_step = 0
         self.chunk_index = 0
         self.metrics: list[dict] = []
-        self._returns: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
-        self._lengths: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
+        self._start_episodes()
         self.wall_seconds = 0.0
-        self.stopped = False
         self._pending_init: PendingInit | None = None  # a cold start's init program while it compiles
         init_keys, self.run_keys = derive_keys(self.seed, self.seeds)
         # the run-time hyperparameters (learning rate, γ, ε...) are inputs of the programs, one
@@ -208,16 +197,9 @@ class DeepTrainer:
         self.carry = carry
         self.vec_step += length
         self.chunk_index += 1
-        chunk_returns = []
-        for s in range(self.seeds):
-            done = np.asarray(summary["done"][s])
-            self._returns[s].append(np.asarray(summary["episode_return"][s])[done])
-            self._lengths[s].append(np.asarray(summary["episode_length"][s])[done])
-            chunk_returns.append(self._returns[s][-1])
+        chunk_returns, all_lengths, counts = self._book_episodes(summary)
         self.wall_seconds += seconds
-        all_returns = np.concatenate(chunk_returns) if chunk_returns else np.zeros(0)
-        all_lengths = np.concatenate([self._lengths[s][-1] for s in range(self.seeds)])
-        counts = [sum(len(r) for r in per) for per in self._returns]
+        all_returns = np.concatenate(chunk_returns)
         # whatever the learner reports (mean over the chunk's rounds, then over seeds), the
         # actor's schedules, the episodes; per seed too
         learned = {k: np.asarray(v) for k, v in summary["learner"].items()}
@@ -233,23 +215,7 @@ class DeepTrainer:
             "sps": length * self.num_envs * self.seeds / max(seconds, 1e-9),
             "wall_seconds": self.wall_seconds,
         }
-        self.metrics.append(metrics)
-        if self.callback is not None and self.callback(self, metrics) is False:
-            self.stopped = True
-        return metrics
-
-    def train(self) -> DeepRun:
-        while not self.done:
-            self.run_chunk()
-        return self.result()
-
-    def run(self, callback: Callable[[Any, dict], Any] | None = None) -> DeepRun:
-        """Train to the end (``callback(trainer, metrics)`` after each chunk; False stops)."""
-        if callback is not None:
-            if not callable(callback):
-                raise QLearnError(f"callback must be callable or None, got {callback!r}.")
-            self.callback = callback
-        return self.train()
+        return self._book_metrics(metrics)
 
     @classmethod
     def load_run(cls, directory, meta: dict, arrays: dict) -> DeepRun:
@@ -257,10 +223,6 @@ class DeepTrainer:
         return load_deep(directory)
 
     # -- results -------------------------------------------------------------------------------
-    def episode_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Returns (seeds, episodes) padded with NaN, lengths padded with -1, counts (seeds,)."""
-        return padded_episodes(self._returns, self._lengths)
-
     def result(self) -> DeepRun:
         R, L, counts = self.episode_arrays()
         params = jax.device_get(self.agent.learner.actor_params(self.carry.agent.learner))
@@ -348,10 +310,7 @@ class DeepTrainer:
                 )
         trainer.run_keys = jnp.asarray(arrays["run_keys"])
         trainer.vec_step = int(meta["vec_step"])
-        trainer.chunk_index = int(meta["chunk_index"])
-        trainer.metrics = upgrade_metrics(meta["metrics"], trainer.seeds)
-        trainer.wall_seconds = float(meta["wall_seconds"])
-        trainer._returns, trainer._lengths = unpadded_episodes(arrays["returns"], arrays["lengths"], arrays["counts"])
+        trainer._restore_common(meta, arrays)
         return trainer
 
 

@@ -27,11 +27,11 @@ import numpy as np
 
 from qlearn.agents.marl.learner import Batch, LearnerState, MarlLearner, Problem
 from qlearn.envs.coop import CoopJaxEnv, CoopState
-from qlearn.errors import QLearnError, QLearnWarning, check_range
+from qlearn.errors import QLearnError, QLearnWarning
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.replay import uniform
 from qlearn.train.compile import cached, jit, options_key
-from qlearn.train.contract import episode_metrics, upgrade_metrics
+from qlearn.train.contract import episode_metrics
 from qlearn.train.deep_setup import program_key, run_time_values, with_values
 from qlearn.train.marl_run import (
     MarlRun, config_dict, env_from_meta, game_arrays, greedy_returns, run_from_checkpoint,
@@ -40,7 +40,7 @@ from qlearn.train.marl_setup import (
     MARL_FORMAT, check_marl_env, learner_for, make_config, prepare_for_marl, resolve_marl_env,
 )
 from qlearn.train.marl_step import example_item, train_step
-from qlearn.train.stats import padded_episodes, unpadded_episodes
+from qlearn.train.trainer import TrainerBase
 
 DEFAULT_CHUNK_STEPS = 2_000
 _PROGRAMS: dict = {}
@@ -183,7 +183,7 @@ def _float(x: Any) -> float | None:
     return None if math.isnan(x) else x
 
 
-class MarlTrainer:
+class MarlTrainer(TrainerBase):
     """Chunked training of IQL / VDN / QMIX over ``seeds`` seeds (the family's trainer protocol:
     ``run_chunk``, ``done``, ``step``, ``run``, ``result``, ``checkpoint``, ``restore``,
     ``load_run``)."""
@@ -193,16 +193,7 @@ class MarlTrainer:
     def __init__(self, env: Any, algo: str = "qmix", *, steps: int | None = None, seeds: int = 1, seed: int = 0,
                  callback: Callable | None = None, chunk_steps: int | None = None, **hyperparameters: Any) -> None:
         prepare_for_marl(seeds if isinstance(seeds, int) else 1)
-        if steps is None:
-            raise QLearnError("steps must be given for marl algorithms (env steps per seed), got None.")
-        self.steps = check_range("steps", steps, 1, integer=True)
-        self.seeds = check_range("seeds", seeds, 1, integer=True)
-        self.seed = check_range("seed", seed, 0, integer=True)
-        self.chunk_steps = check_range("chunk_steps", DEFAULT_CHUNK_STEPS if chunk_steps is None else chunk_steps,
-                                       1, integer=True)
-        if callback is not None and not callable(callback):
-            raise QLearnError(f"callback must be callable or None, got {callback!r}.")
-        self.callback = callback
+        self._check_budget("marl algorithms (env steps per seed)", steps, seeds, seed, chunk_steps, DEFAULT_CHUNK_STEPS, callback)
         self.algo = algo
         self.config = make_config(algo, hyperparameters)
         self.env = resolve_marl_env(env)
@@ -213,10 +204,8 @@ class MarlTrainer:
         self.step = 0
         self.chunk_index = 0
         self.metrics: list[dict] = []
-        self._returns: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
-        self._lengths: list[list[np.ndarray]] = [[] for _ in range(self.seeds)]
+        self._start_episodes()
         self.wall_seconds = 0.0
-        self.stopped = False
         self._warned_divergence = False  # value_bound_warning: once per trainer
         init_keys, self.run_keys = derive_keys(self.seed, self.seeds)
         # the run-time hyperparameters are inputs of the programs, one value per seed, so a run
@@ -282,23 +271,17 @@ class MarlTrainer:
         self.carry = carry
         self.step += self.chunk_len
         self.chunk_index += 1
-        chunk_returns = []
-        for s in range(self.seeds):
-            done = np.asarray(summary["done"][s])
-            self._returns[s].append(np.asarray(summary["episode_return"][s])[done].astype(np.float32))
-            self._lengths[s].append(np.asarray(summary["episode_length"][s])[done].astype(np.int64))
-            chunk_returns.append(self._returns[s][-1])
+        chunk_returns, lengths, counts = self._book_episodes(summary)
         seconds = time.perf_counter() - start
         self.wall_seconds += seconds
         flat = np.concatenate(chunk_returns)
-        counts = [sum(len(r) for r in per) for per in self._returns]
         metrics = {
             "chunk": self.chunk_index,
             "step": self.step,
             "loss": _float(np.mean(summary["loss"])),
             "q_tot_mean": _float(np.mean(summary["q_tot_mean"])),
             "epsilon": float(self.learner.epsilon(self.step)),
-            **episode_metrics(flat, np.concatenate([self._lengths[s][-1] for s in range(self.seeds)]), counts),
+            **episode_metrics(flat, lengths, counts),
             "return_per_seed": [_float(r.mean()) if r.size else None for r in chunk_returns],
             "loss_per_seed": [_float(x) for x in np.asarray(summary["loss"])],
             "seconds": seconds,
@@ -310,19 +293,16 @@ class MarlTrainer:
             metrics["greedy_return"] = _float(values.mean())
             metrics["greedy_return_per_seed"] = [float(v) for v in values]
         metrics["reward_abs_max"] = _float(np.max(summary["reward_abs_max"]))
-        self.metrics.append(metrics)
         if not self._warned_divergence:
             # the scale from the whole run so far (metrics and episodes survive a checkpoint)
-            reward = max((m.get("reward_abs_max") or 0.0 for m in self.metrics), default=0.0)
+            reward = max((m.get("reward_abs_max") or 0.0 for m in [*self.metrics, metrics]), default=0.0)
             longest = max((int(x.max()) for per in self._lengths for x in per if x.size), default=self.step)
             message = value_bound_warning(self.algo, self.config.divergence_hint, summary["q_tot_mean"], reward,
                                           np.asarray(self.values["gamma"]), longest, self.step)
             if message is not None:
                 self._warned_divergence = True
                 warnings.warn(message, QLearnWarning, stacklevel=2)
-        if self.callback is not None and self.callback(self, metrics) is False:
-            self.stopped = True
-        return metrics
+        return self._book_metrics(metrics)
 
     def _params(self):
         learner_state = self.carry.learner if self.host is None else self.carry.agent.learner
@@ -338,22 +318,6 @@ class MarlTrainer:
 
             self._greedy = greedy_evaluator(self.learner, self.jax_env, self.game, 1.0, self.episode_len)
         return self._greedy(params)
-
-    def train(self):
-        while not self.done:
-            self.run_chunk()
-        return self.result()
-
-    def run(self, callback: Callable | None = None):
-        if callback is not None:
-            if not callable(callback):
-                raise QLearnError(f"callback must be callable or None, got {callback!r}.")
-            self.callback = callback
-        return self.train()
-
-    def episode_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Returns (seeds, episodes) padded with NaN, lengths padded with -1, counts (seeds,)."""
-        return padded_episodes(self._returns, self._lengths)
 
     def result(self) -> MarlRun:
         R, L, counts = self.episode_arrays()
@@ -411,10 +375,7 @@ class MarlTrainer:
             trainer.carry = trainer.host.restore(trainer.carry, arrays)
         trainer.run_keys = jnp.asarray(arrays["run_keys"])
         trainer.step = int(meta["step"])
-        trainer.chunk_index = int(meta["chunk_index"])
-        trainer.metrics = upgrade_metrics(meta["metrics"], trainer.seeds)
-        trainer.wall_seconds = float(meta["wall_seconds"])
-        trainer._returns, trainer._lengths = unpadded_episodes(arrays["returns"], arrays["lengths"], arrays["counts"])
+        trainer._restore_common(meta, arrays)
         return trainer
 
     @classmethod

@@ -36,6 +36,7 @@ from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, unflatten_tree
 from qlearn.train.contract import episode_metrics, upgrade_metrics
+from qlearn.train.trainer import TrainerBase, check_callback
 from qlearn.train.tabular_records import arrays_from_version_1, episode_arrays, padded_transitions
 from qlearn.train.tabular_engine import STATE_FIELDS, ChunkStatic, EngineState, compiled_chunk, seed_streams
 
@@ -68,7 +69,7 @@ def _positive_int(name: str, value: Any) -> int:
     return int(check_range(name, value, 1, None, integer=True))
 
 
-class TabularTrainer:
+class TabularTrainer(TrainerBase):
     """Train a tabular learner chunk by chunk (see the module docstring).
 
     ``run_chunk()`` advances every seed by one chunk of env steps; ``done`` says whether the
@@ -98,8 +99,10 @@ class TabularTrainer:
             raise QLearnError(f"algorithm '{algo}' is a {entry.family.name} algorithm, not a {self.kind} one; "
                               "use qlearn.train for it.")
         self.algo = algo
-        self.config = make_config(algo, hyperparameters)
         self.env, self.mdp = self._resolve_env(env)
+        if "gamma" not in hyperparameters and getattr(self.env, "gamma", None) is not None:
+            hyperparameters = {**hyperparameters, "gamma": self.env.gamma}  # the env's own discount
+        self.config = make_config(algo, hyperparameters)
         if steps is None and episodes is None:
             episodes = 1000
         if steps is not None and episodes is not None:
@@ -228,6 +231,8 @@ class TabularTrainer:
 
     @property
     def done(self) -> bool:
+        if self.stopped:
+            return True
         steps = np.asarray(self.state.steps)
         if self.steps_budget:
             return bool(np.all(steps >= self.steps_budget))
@@ -303,20 +308,11 @@ class TabularTrainer:
             time = self.step if self.steps_budget else metrics["episodes"]
             total = self.steps_budget or self.episodes_budget
             metrics["epsilon"] = float(self.config.epsilon.value(time, total))
-        self.metrics.append(metrics)
-        return metrics
+        return self._book_metrics(metrics)
 
     def _agent_returns(self, rets: np.ndarray) -> dict[str, Any]:
         """What a chunk reports beyond the schema's agent-0 returns (games: every agent's)."""
         return {}
-
-    def run(self, callback=None):
-        """Run chunks until the budget is spent (or ``callback`` returns False); return the Run."""
-        while not self.done:
-            metrics = self.run_chunk()
-            if callback is not None and callback(self, metrics) is False:
-                break
-        return self.result()
 
     # ------------------------------------------------------------------ results
     def episode_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -445,12 +441,15 @@ class TabularTrainer:
         save_checkpoint(directory, meta, self.state_arrays())
 
     @classmethod
-    def restore(cls, directory) -> TabularTrainer:
-        """Rebuild a trainer from :meth:`checkpoint`'s files, ready to continue."""
+    def restore(cls, directory, env: Any = None, callback=None) -> TabularTrainer:
+        """Rebuild a trainer from :meth:`checkpoint`'s files, ready to continue (``env``: the env
+        to use instead of the recorded one, e.g. an object ``qlearn.make`` cannot rebuild)."""
         from qlearn.io.checkpoint import load_checkpoint
 
         meta, arrays = load_checkpoint(directory)
-        return cls.from_checkpoint(meta, arrays)
+        trainer = cls.from_checkpoint(meta, arrays, env)
+        trainer.callback = check_callback(callback)
+        return trainer
 
     @classmethod
     def load_run(cls, directory, meta: dict[str, Any], arrays: dict[str, np.ndarray]):
@@ -458,7 +457,7 @@ class TabularTrainer:
         return cls.from_checkpoint(meta, arrays).result()
 
     @classmethod
-    def from_checkpoint(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> TabularTrainer:
+    def from_checkpoint(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray], env: Any = None) -> TabularTrainer:
         if meta.get("kind") != cls.kind:
             raise QLearnError(f"checkpoint holds a '{meta.get('kind')}' run, not a {cls.kind} one.")
         if meta.get("trainer_format_version") not in (1, FORMAT_VERSION):
@@ -467,8 +466,10 @@ class TabularTrainer:
                 f"this qlearn reads versions 1 and {FORMAT_VERSION}."
             )
         spec = meta["env"]
-        if spec is None:
-            env: Any = cls._env_from_arrays(meta, arrays)
+        if env is not None:
+            pass
+        elif spec is None:
+            env = cls._env_from_arrays(meta, arrays)
         else:
             from qlearn.envs.registry import make
 
