@@ -56,3 +56,19 @@ def test_tune_table_equals_the_one_program_table():
         np.testing.assert_array_equal(a.episode_returns, b.episode_returns)
     assert [r["mean"] for r in remote.table()] == [r["mean"] for r in local.table()]
     assert remote.best().config == local.best().config
+
+
+@pytest.mark.skipif(not os.environ.get("QLEARN_TEST_RAY"),
+                    reason="starts a local Ray: runs in the Ray job (QLEARN_TEST_RAY=1, docs/design.md)")
+@pytest.mark.parametrize("env, algo, grid, budget", [
+    ("CartPole-v1", "dqn", {"learning_rate": [1e-3, 3e-3]},
+     dict(steps=600, net_arch=(16,), batch_size=16, learning_starts=100, chunk_steps=200)),
+    ("two-step", "vdn", {"learning_rate": [1e-3, 5e-3]},
+     dict(steps=600, net_arch=(16,), batch_size=16, learning_starts=100, chunk_steps=200)),
+], ids=["deep", "marl"])
+def test_tune_scores_deep_and_multi_agent_trials(env, algo, grid, budget):
+    """ASHA ranks trials on ``score``: a number for every family (it was NaN for all but tabular)."""
+    pytest.importorskip("ray.tune")
+    sweep = ql.sweep(env, algo=algo, grid=grid, seeds=2, backend="ray", **budget,
+                     ray_options={"configs_per_trial": 1, "num_cpus": 2, "asha": True, "grace": 1})
+    assert len(sweep.trial_scores) == 2 and all(np.isfinite(sweep.trial_scores)), sweep.trial_scores

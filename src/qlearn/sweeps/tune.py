@@ -11,7 +11,8 @@ checkpoint. The driver rebuilds each config's Run from it, so the table is compu
 same runs as the local sweep's: for tabular configs it is equal to the one-program table for
 the same seeds (tested), because each config's seeds are bit for bit the same runs.
 
-``asha=True`` adds Tune's ASHA scheduler on ``score`` (``grace`` reports before it may stop a
+``sweep.trial_scores`` holds each trial's last reported ``score``. ``asha=True`` adds Tune's
+ASHA scheduler on ``score`` (``grace`` reports before it may stop a
 trial; use ``configs_per_trial=1`` so it stops configs, not batches). A stopped trial's configs
 are kept with the state they had reached (their runs are shorter; ``sweep.stopped`` lists them).
 
@@ -157,10 +158,12 @@ def run_on_ray(spec: dict, env: Any, *, address: str | None = None, progress=Non
         trainer_cls = get_algo(spec["algo"]).family.trainer_cls()
         runs: list = [None] * len(spec["configs"])
         stopped: list[int] = []
+        scores: dict[tuple, float] = {}
         for result in results:
             if result.error is not None:
                 raise QLearnError(f"a Tune trial of the sweep failed: {str(result.error).strip().splitlines()[-1]}")
             indices = result.config["indices"]
+            scores[tuple(indices)] = float((result.metrics or {}).get("score", float("nan")))
             if result.checkpoint is None:
                 raise QLearnError(f"the Tune trial of configs {indices} ended before its first checkpoint.")
             with result.checkpoint.as_directory() as d:
@@ -179,4 +182,5 @@ def run_on_ray(spec: dict, env: Any, *, address: str | None = None, progress=Non
                   metric=spec.get("metric"))
     sweep.stopped = sorted(stopped)
     sweep.trials = trials
+    sweep.trial_scores = [scores.get(tuple(t), float("nan")) for t in trials]  # each trial's last reported score
     return sweep
