@@ -1,8 +1,23 @@
 """The whole session shares one JAX backend, so its layout is chosen here, before any test
 starts it: one CPU device per core (what a process whose first run is a many-seed tabular run
 gets), so the seed-sharding paths run in-process. Layouts chosen per run are tested in fresh
-processes (tests/deep/test_backend.py)."""
+processes (tests/deep/test_backend.py).
+
+Compiled programs are kept in JAX's persistent cache (``QLEARN_TEST_JAX_CACHE``, default a
+folder in the temp dir), shared by the test processes (pytest-xdist's workers) and kept between
+runs: many tests build the same programs, and a program's cache key is its HLO, the JAX version
+and the flags, so a stale entry is never used."""
+
+import os
+import tempfile
+
+import jax
 
 import qlearn.backend
 
 qlearn.backend.prepare_for_tabular()
+jax.config.update("jax_compilation_cache_dir", os.environ.get(
+    "QLEARN_TEST_JAX_CACHE", os.path.join(tempfile.gettempdir(), f"qlearn-test-jax-{os.getuid()}")))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+

@@ -45,6 +45,7 @@ def _qlearn(site: Path, cwd: Path, *args: str) -> subprocess.CompletedProcess:
                           timeout=300)
 
 
+@pytest.mark.heavy
 def test_an_installed_package_adds_an_algorithm_to_the_cli(site, tmp_path):
     listing = _qlearn(site, tmp_path, "list")
     assert listing.returncode == 0, listing.stderr

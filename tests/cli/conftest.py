@@ -1,16 +1,8 @@
-import os
-import tempfile
-
-import jax
 import pytest
 
 from qlearn.cli import main
 
-# Share compiled training programs between the many small runs below (and between sessions):
-# each run builds a fresh trainer, whose identical XLA program is then read from this cache.
-jax.config.update("jax_compilation_cache_dir", os.path.join(tempfile.gettempdir(), f"qlearn-test-jax-{os.getuid()}"))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+# (compiled programs are shared through the persistent cache that tests/conftest.py sets)
 
 
 class Result:

@@ -20,11 +20,13 @@ def test_solve_matrix_games(cli):
     assert "utilitarian  5.2500, 5.2500" in text and "swerve" in text
 
 
+@pytest.mark.heavy
 def test_solve_soccer_by_shapley(cli):
     data = cli("solve", "littman-soccer", "--json").json()
     assert data["value"][0] == pytest.approx(0.0, abs=1e-9) and data["num_states"] == 763
 
 
+@pytest.mark.heavy
 def test_train_minimax_q_on_soccer_reports_exploitability(cli):
     r = cli("train", "littman-soccer", "--algo", "minimax-q", "--steps", "5000", "--seeds", "2", "--json",
             "--out", "soccer")

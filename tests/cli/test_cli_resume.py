@@ -113,6 +113,7 @@ def test_resume_of_a_finished_run_changes_nothing(cli):
     np.testing.assert_array_equal(ql.load("done").q, before.q)
 
 
+@pytest.mark.heavy
 def test_sigint_to_a_real_process(tmp_path):
     """A subprocess gets Ctrl-C (SIGINT) mid-run: it checkpoints, says how to resume, exits 130."""
     out = tmp_path / "run"
@@ -165,6 +166,7 @@ CRASHING_WRITER = textwrap.dedent(
 )
 
 
+@pytest.mark.heavy
 def test_kill_9_during_a_checkpoint_write_keeps_the_previous_one(tmp_path):
     for stage in ("arrays", "json"):
         directory = tmp_path / stage

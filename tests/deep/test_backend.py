@@ -42,18 +42,21 @@ def default_layout() -> dict:
     return _probe()
 
 
+@pytest.mark.heavy
 def test_deep_run_asks_for_one_device_and_a_one_thread_pool(default_layout):
     assert default_layout["devices"] == 1
     assert default_layout["nproc"] == "1"
     assert default_layout["xla_flags"] == "--xla_cpu_multi_thread_eigen=false"  # matmuls on one thread too
 
 
+@pytest.mark.heavy
 def test_one_threaded_matmuls_change_no_number_and_a_users_flag_is_kept(default_layout):
     mine = _probe(XLA_FLAGS="--xla_cpu_multi_thread_eigen=true")
     assert mine["xla_flags"] == "--xla_cpu_multi_thread_eigen=true" and mine["nproc"] == "1"
     assert mine["params"] == default_layout["params"]
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs two cores for a two-device layout")
 def test_user_choices_are_kept_and_the_layout_does_not_change_results(default_layout):
     mine = _probe(QLEARN_HOST_DEVICES="2", PJRT_NPROC="2")
@@ -62,6 +65,7 @@ def test_user_choices_are_kept_and_the_layout_does_not_change_results(default_la
     assert mine["params"] == default_layout["params"]
 
 
+@pytest.mark.heavy
 def test_import_changes_nothing_and_a_tabular_run_uses_one_device_per_core():
     code = ("import os, qlearn, jax; import qlearn as ql; "
             "before = (os.environ.get('XLA_FLAGS'), os.environ.get('PJRT_NPROC'), jax.config.jax_num_cpu_devices); "
@@ -72,6 +76,7 @@ def test_import_changes_nothing_and_a_tabular_run_uses_one_device_per_core():
     assert out.stdout.strip() == f"(None, None, -1) {min(os.cpu_count() or 1, 8)}"
 
 
+@pytest.mark.heavy
 def test_a_users_jax_program_keeps_its_layout():
     # the backend started before the first run: qlearn changes nothing, and still trains
     code = ("import jax, jax.numpy as jnp; jnp.ones(2).block_until_ready(); import qlearn as ql; "
@@ -82,6 +87,7 @@ def test_a_users_jax_program_keeps_its_layout():
     assert out.stdout.strip() == "1 (4, 16, 4)"
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="needs two cores")
 def test_multi_seed_deep_run_splits_its_seeds_over_the_cores():
     two = _probe(PROBE_SEEDS="2")

@@ -1,6 +1,8 @@
 """The deep chunk program compiles once per run, also for envs whose reset returns weakly typed
 leaves (gymnax Pendulum's ``last_u = jnp.array(0.0)``): a second compile cost ~5 s per run."""
 
+import pytest
+
 from qlearn.train.deep import DeepTrainer
 
 
@@ -111,6 +113,7 @@ def test_continuous_agents_reuse_their_program_across_run_time_values(algo):
     assert any(not np.array_equal(x, y) for x, y in zip(_params(first), _params(after)))
 
 
+@pytest.mark.heavy
 def test_hdqn_reuses_its_program_across_run_time_values():
     """h-DQN: another learning rate, γ, τ and meta ε schedule (both levels' learners read them)
     compile nothing and give bit for bit the run compiled alone; the two runs differ."""

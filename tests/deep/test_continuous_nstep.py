@@ -150,6 +150,7 @@ def test_n_step_runs_are_deterministic_and_seeds_differ(algo):
     assert run.config["n_step"] == 3
 
 
+@pytest.mark.heavy
 def test_n_step_checkpoint_resume_is_bit_identical(tmp_path):
     kw = dict(RUN, seed=4)
     full = DeepTrainer("Pendulum-v1", "td3", **kw)  # the compiled programs of the test above

@@ -39,6 +39,7 @@ def test_named_planes_make_the_envs_observations():
     np.testing.assert_allclose(mc, [[-0.5, 0.01]], rtol=1e-6)
 
 
+@pytest.mark.heavy
 def test_pendulum_plots_are_written_and_unknown_envs_get_a_sentence(tmp_path):
     run = train_deep("Pendulum-v1", "td3", seed=0, **dict(TINY, seeds=1))
     paths = continuous_plots(tmp_path, run)
@@ -52,6 +53,7 @@ def test_pendulum_plots_are_written_and_unknown_envs_get_a_sentence(tmp_path):
     assert plot_state_map(other, tmp_path / "line.png", plane=LINE, points=5, actions=5).stat().st_size > 5_000
 
 
+@pytest.mark.heavy
 def test_cli_train_and_plot_draw_the_continuous_plots(tmp_path, monkeypatch, capsys):
     from qlearn.cli import main
 

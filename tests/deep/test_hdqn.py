@@ -118,6 +118,7 @@ def test_the_meta_memory_stores_only_ended_goals():
     np.testing.assert_array_equal(np.asarray(mem.meta.storage.action[:3]), [2, 1, 2])
 
 
+@pytest.mark.heavy
 def test_learns_the_chain_exactly_and_is_deterministic(tmp_path):
     """chain-jax (5 states, +1 at the right end, γ 0.9): after 1,000 steps every seed's own greedy
     policy (goal kept until reached) is exactly optimal, from every start state (its cost is
@@ -249,6 +250,7 @@ def test_prioritized_memories_move_only_the_priorities_a_level_trained_on():
     np.testing.assert_array_equal(np.asarray(moved.meta.tree), np.asarray(mem.meta.tree))
 
 
+@pytest.mark.heavy
 def test_n_step_and_prioritized_learn_the_chain_exactly(tmp_path):
     """3-step returns for the controller, 2-goal returns for the meta-controller and prioritized
     replay at both levels: every seed's greedy policy optimal

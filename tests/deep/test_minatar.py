@@ -44,6 +44,7 @@ def test_breakout_parameter_count_by_hand():
         assert sum(int(np.prod(x.shape)) for x in jax.tree_util.tree_leaves(params)) == expected
 
 
+@pytest.mark.heavy
 def test_short_pqn_breakout_run_is_deterministic_and_seeds_differ():
     kw = dict(algo="pqn", steps=512, seeds=2, seed=3, num_envs=8, num_steps=16, num_epochs=1, num_minibatches=4,
               net_arch=(32,))

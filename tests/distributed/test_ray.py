@@ -141,3 +141,11 @@ def test_killed_cli_run_resumes(local_ray, tmp_path):
     assert summary["status"] == "complete" and summary["resumed_from_step"] == saved["step"]
     assert ql.load(out).steps >= 6000
     assert main(["eval", str(out), "--episodes", "3", "--json"]) == 0  # the saved run evaluates as a deep one
+
+
+def test_an_apex_run_meets_the_run_contract(local_ray, tmp_path):
+    """The contract every family's run meets (tests/train/test_contract.py), on an Ape-X run."""
+    from run_contract import check_run_contract
+
+    run = ql.train("CartPole-v1", algo="apex-dqn", steps=600, seed=1, **TINY)
+    check_run_contract(run, "apex-dqn", tmp_path)

@@ -24,6 +24,7 @@ def select(A, B):
     return eqs[int(np.argmax(sums >= sums.max() - TOL * scale))]
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("shape, games", [((2, 2), 1500), ((3, 3), 1000), ((2, 4), 500), ((4, 4), 150)])
 def test_the_selected_equilibrium_is_the_numpy_solvers(shape, games):
     rng = np.random.default_rng(shape[0] * 10 + shape[1])
@@ -38,6 +39,7 @@ def test_the_selected_equilibrium_is_the_numpy_solvers(shape, games):
         np.testing.assert_allclose(v[k], want.values, atol=1e-5)
 
 
+@pytest.mark.heavy
 def test_degenerate_games_stay_finite_and_ties_go_to_the_first_pure_profile():
     rng = np.random.default_rng(7)
     games = np.concatenate([

@@ -72,6 +72,7 @@ def test_eta_updates_reach_the_fresh_inverse_optimum():
     np.testing.assert_allclose(values, [ref, ref], rtol=1e-5)
 
 
+@pytest.mark.heavy
 def test_ce_q_on_greenwald_soccer_rarely_keeps_a_stale_equilibrium():
     """10,000 uCE-Q updates from random play on Greenwald & Hall's soccer: at most 0.1 % of the
     equilibrium solves fall back to the state's previous one (none here; 93 before the
@@ -127,6 +128,7 @@ def test_ce_q_values_are_the_minimax_values_in_a_zero_sum_game():
     np.testing.assert_allclose(np.asarray(run.tables["v1"]), -v, atol=1e-4)
 
 
+@pytest.mark.heavy
 def test_correlated_value_iteration_and_ce_q_agree_on_grid_game_1():
     """The model's CE fixed point of grid game 1 (γ = 0.99) is 100γ³ for both agents from the
     start, and CE-Q (20k steps, 4 seeds) learns exactly that, with fewer than 1 % of its

@@ -35,6 +35,7 @@ def test_biased_rps_equilibrium_of_openspiel():
     assert sol.value == pytest.approx(0.0, abs=1e-12)
 
 
+@pytest.mark.heavy
 def test_minimax_matches_scipy_on_random_games():
     rng = np.random.default_rng(0)
     for shape in [(2, 2), (3, 3), (5, 5), (2, 5), (5, 3), (1, 4)]:

@@ -16,6 +16,7 @@ def _general_sum_game(seed=0, S=4, A=2, B=3):
     return MarkovGame(P, rng.uniform(-1, 1, (2, S, A, B)), initial=np.ones(S) / S)
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("algo", ["friend-q", "foe-q"])
 def test_replayed_by_hand(algo):
     """Every update of a recorded run on a general-sum game, redone in NumPy float64."""
@@ -50,6 +51,7 @@ def test_friend_q_finds_the_optimal_joint_action_of_a_common_payoff_game(game, b
     assert np.abs(run.exploitability().gain).max() < 1e-9  # (11, 11) is a Nash equilibrium: no gain
 
 
+@pytest.mark.heavy
 def test_foe_q_on_a_zero_sum_game_is_minimax_q():
     g = MarkovGame(*_zero_sum_arrays(), initial=np.ones(4) / 4)
     sol = shapley(g, 0.9)

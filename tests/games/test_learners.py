@@ -76,6 +76,7 @@ def test_random_opponent_plays_uniformly():
     np.testing.assert_array_equal(run.tables["q1"], 0.0)
 
 
+@pytest.mark.heavy
 def test_same_seed_same_run_different_seeds_differ():
     a = ql.train("littman-soccer", algo="minimax-q", steps=5000, seeds=2, seed=3)
     b = ql.train("littman-soccer", algo="minimax-q", steps=5000, seeds=2, seed=3)
@@ -85,6 +86,7 @@ def test_same_seed_same_run_different_seeds_differ():
     assert not np.array_equal(a.q, c.q)
 
 
+@pytest.mark.heavy
 def test_checkpoint_resumes_bit_identically(tmp_path):
     from qlearn.train.games import GameTrainer
 

@@ -37,6 +37,7 @@ def test_nash_q_replayed_by_hand():
     assert np.abs(V).min() > 0.05 and np.abs(Q[0] - Q[1]).max() > 0.5  # not vacuous, general-sum
 
 
+@pytest.mark.heavy
 def test_nash_q_learns_a_nash_equilibrium_pair_in_grid_game_1():
     run = ql.train("grid-game-1", algo="nash-q", steps=10_000, seeds=4, alpha=0.5, gamma=0.99, epsilon=0.3)
     e = run.exploitability(0.99)

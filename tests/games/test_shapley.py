@@ -36,6 +36,7 @@ def test_a_matrix_game_solves_to_its_minimax_value():
     assert sol.value[0] == pytest.approx(0.0, abs=1e-12)
 
 
+@pytest.mark.heavy
 def test_soccer_is_fair_and_its_minimax_policies_are_unexploitable():
     g = ql.make("littman-soccer")
     sol = shapley(g, 0.9)

@@ -40,6 +40,7 @@ def test_hand_built_moves_by_hand():
         hand_built_policy(agent=2)
 
 
+@pytest.mark.heavy
 def test_hand_built_win_rates_are_sane():
     """P(A wins | a goal), exactly, as benchmarks/soccer_minimax_q.py computes its columns."""
     win_rate = _bench()._win_rate

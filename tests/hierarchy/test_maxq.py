@@ -122,6 +122,7 @@ def test_taxi_value_by_the_stack_chain_matches_simulation():
         assert recursive_greedy_value(mdp, h, v, c, 0.95) == pytest.approx(simulate_recursive(mdp, h, v, c, 0.95))
 
 
+@pytest.mark.heavy
 def test_taxi_learned_to_the_optimum_faster_than_flat_q():
     """Dietterich 2000, Fig. 6: with its state abstractions MAXQ-Q learns Taxi much faster than flat
     Q-learning. 4 seeds, 50k steps: every MAXQ-Q seed's recursively greedy policy is exactly

@@ -30,6 +30,7 @@ def assert_sampled_matches_exact(run, episodes, gamma):
     return exact, mean, se
 
 
+@pytest.mark.heavy
 def test_maxq_on_taxi_the_issues_scenario():
     """The issue's run: Taxi, default γ 0.9, 3,000 episodes; exact undiscounted against 200 sampled
     episodes. The flat polling table ``greedy_policy()`` loops on illegal pickups until the time

@@ -1,15 +1,7 @@
-import os
-import tempfile
-
-import jax
 import pytest
 
 from qlearn.cli import main
 
-# The trainer and CLI tests compile the same few programs; keep them between sessions.
-jax.config.update("jax_compilation_cache_dir", os.path.join(tempfile.gettempdir(), f"qlearn-test-jax-{os.getuid()}"))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 class Result:

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import qlearn as ql
 
@@ -14,6 +15,7 @@ FLAGS = ("--steps", "600", "--seeds", "2", "--net-arch", "16", "--batch-size", "
          "--no-plots", "--json")
 
 
+@pytest.mark.heavy
 def test_train_resume_eval(cli):
     r = cli("train", "two-step", "--algo", "qmix", *FLAGS, "--out", "run")
     assert r.code == 0, r.err

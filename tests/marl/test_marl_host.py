@@ -45,6 +45,7 @@ def test_host_checkpoint_restores_the_learner(tmp_path):
     assert back.train().steps == 300
 
 
+@pytest.mark.heavy
 def test_host_resume_mid_episode_is_bit_identical(tmp_path):
     """An odd chunk stops inside a two-step episode: the resumed run replays the logged actions,
     continues that episode and ends bit for bit as the uninterrupted run."""
@@ -103,6 +104,7 @@ def test_host_bad_envs():
         ql.train(one, algo="vdn", steps=10)
 
 
+@pytest.mark.heavy
 def test_host_loop_reuses_its_programs_across_run_time_values():
     """A second PettingZoo run that changes only the run-time values (learning rate, γ, the ε
     schedule) compiles nothing and gives the numbers of a run whose programs were compiled for
@@ -139,6 +141,7 @@ def test_host_loop_reuses_its_programs_across_run_time_values():
 RNN = dict(HP, agent="rnn", rnn_hidden_dim=16)
 
 
+@pytest.mark.heavy
 def test_host_loop_rnn_agents_learn_the_two_step_export_and_resume_mid_episode(tmp_path):
     """Recurrent agents on the host loop: 2-step episodes (the export's bound) in the episode
     ring, QMIX at the optimum 8 from ε = 1 data, and a resume inside an episode (the GRUs'

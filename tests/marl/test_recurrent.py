@@ -99,6 +99,7 @@ def test_unroll_is_the_step_by_step_gru_from_a_zero_hidden_state():
     assert not np.allclose(learner.unroll(params, other.obs, other.actions)[:, 2], q[:, 2], atol=1e-4)
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("config_cls", [VDNConfig, QMIXConfig])
 def test_masked_loss_ignores_padding(config_cls):
     learner = _learner(config_cls)
@@ -171,6 +172,7 @@ def test_acting_memory_and_episode_arrays_restart_with_each_episode():
     np.testing.assert_array_equal(carry.episode.actions[0], np.asarray(q).argmax(-1))
 
 
+@pytest.mark.heavy
 def test_rnn_agents_solve_cue_memory_and_mlp_agents_stay_at_the_memoryless_bound(rnn_run):
     assert rnn_run.optimal_return() == 1.0
     np.testing.assert_array_equal(rnn_run.greedy_return(), np.ones(SEEDS))  # 6 of 6 seeds
@@ -182,6 +184,7 @@ def test_rnn_agents_solve_cue_memory_and_mlp_agents_stay_at_the_memoryless_bound
     assert np.all(mlp <= 0.5) and np.sum(mlp == 0.5) >= SEEDS - 1  # 0 if the agents disagree
 
 
+@pytest.mark.heavy
 def test_same_seed_same_run_different_seeds_differ_and_resume_is_bit_identical(rnn_run, tmp_path):
     t = _trainer()
     t.run_chunk()

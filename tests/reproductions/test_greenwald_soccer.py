@@ -40,6 +40,7 @@ def test_shapley_reference(bench):
     assert ref["q_s_south_stick"] == pytest.approx(-29.6, abs=0.05)
 
 
+@pytest.mark.heavy
 def test_foe_q_converges_and_q_learning_does_not(bench):
     # 40k steps, α from 1 to 0.01 (the paper's 0.001 over 1M steps learns too little in 40k).
     # Measured (seed 0): Foe-Q's V(s) -22.06, late ERR mean 0.0036 and max 0.031; Q-learning's

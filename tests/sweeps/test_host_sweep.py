@@ -32,6 +32,7 @@ def _same(a, b, rtol=0.0):
     np.testing.assert_array_equal(a.episode_returns, b.episode_returns)
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("seeds", [1, 2])
 def test_host_configs_step_together_and_each_is_exactly_its_own_run(seeds):
     sw = ql.sweep(ENV, "dqn", steps=300, seeds=seeds, seed=5, grid=GRID, **SMALL)
