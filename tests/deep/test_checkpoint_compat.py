@@ -50,7 +50,13 @@ def test_format_1_trainer_checkpoint_resumes_as_the_uninterrupted_run(name, expe
     shutil.copytree(FIXTURES / f"{name}_trainer", tmp_path / "ck")
     trainer = DeepTrainer.restore(tmp_path / "ck")
     assert trainer.chunk_index == 1
-    _check(trainer.train(), name, expected)
+    run = trainer.train()
+    _check(run, name, expected)
+    # the chunk record written before the metrics schema reads back in it (contract.upgrade_metrics):
+    # episodes a running count per seed, this chunk's over all seeds as chunk_episodes
+    assert all("chunk_episodes" in m and "return_mean" in m and "sps" in m or m["chunk"] == 1 for m in run.metrics)
+    assert run.metrics[-1]["episodes"] == run.num_episodes.mean()
+    assert sum(m["chunk_episodes"] for m in run.metrics) == run.num_episodes.sum()
 
 
 CROSS_MACHINE = dict(rtol=1e-5, atol=1e-6)  # floats from another processor (the module docstring)

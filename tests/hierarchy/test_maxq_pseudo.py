@@ -144,6 +144,7 @@ def test_checkpoint_written_before_pseudo_rewards_loads_and_training_is_unchange
     epsilon=0.1, gamma=0.95).save(...)`` at commit 9b7c8d7, before pseudo-rewards; expected q and
     exact values beside it. It loads, and the same run trained by today's code gives the same q."""
     back = ql.load(FIXTURES / "maxq_taxi_v1")
+    assert "return_mean" in back.metrics[0] and "mean_return" not in back.metrics[0]  # in today's schema
     again = ql.train("taxi", "maxq-q", steps=3000, seeds=2, seed=5, alpha=0.5, epsilon=0.1, gamma=0.95)
     with np.load(FIXTURES / "maxq_taxi_v1_expected.npz") as expected:
         np.testing.assert_array_equal(back.q, expected["q"])
