@@ -130,7 +130,8 @@ class Run(RunBase):
         (seeds, H, S, A) for UCB-Q).
       episode_returns / episode_lengths: (seeds, E), padded with NaN / -1 where a seed
         completed fewer than E episodes (``num_episodes`` per seed).
-      metrics: one dict per jitted chunk (step, episodes, mean_return, steps_per_second, ...).
+      metrics: one :class:`~qlearn.train.contract.Metrics` dict per jitted chunk (step, episodes,
+        return_mean, sps, ...).
       transitions: with ``record_transitions=True``, (seeds, T) arrays ``obs, action, reward,
         next_obs, terminated, truncated, episode`` (+ ``valid`` under an episode budget).
     """
