@@ -156,8 +156,12 @@ class EnvSpec:
     obs_dtype: str
     action_space: ActionSpace
     name: str | None = field(default=None, compare=False)  # for messages only
+    goal_features: tuple[int, ...] | None = None  # observation entries that are natural goals (an
+    # env's landmarks, ``goal_features`` of the env; h-dqn's default goals), None where it names none
 
     def __post_init__(self) -> None:
+        if self.goal_features is not None:
+            object.__setattr__(self, "goal_features", tuple(int(i) for i in self.goal_features))
         object.__setattr__(self, "obs_shape", _shape(self.obs_shape))
         object.__setattr__(self, "obs_dtype", _dtype_name(self.obs_dtype))
         if not isinstance(self.action_space, (Discrete, Box, MultiDiscrete)):
@@ -184,19 +188,23 @@ class EnvSpec:
 
     # -- JSON ------------------------------------------------------------------------------
     def to_json(self) -> dict:
-        return {
+        out = {
             "type": "env",
             "name": self.name,
             "observation": {"shape": list(self.obs_shape), "dtype": self.obs_dtype},
             "action": self.action_space.to_json(),
         }
+        if self.goal_features is not None:
+            out["goal_features"] = list(self.goal_features)
+        return out
 
     @classmethod
     def from_json(cls, d: dict) -> EnvSpec:
         if not isinstance(d, dict) or d.get("type") != "env":
             raise QLearnError(f"not a single-agent env spec: {d!r}.")
         obs = d["observation"]
-        return cls(tuple(obs["shape"]), obs["dtype"], action_space_from_json(d["action"]), d.get("name"))
+        return cls(tuple(obs["shape"]), obs["dtype"], action_space_from_json(d["action"]), d.get("name"),
+                   d.get("goal_features"))
 
     # -- from envs -------------------------------------------------------------------------
     @classmethod
@@ -216,7 +224,7 @@ class EnvSpec:
             action = Box(np.asarray(space.low), np.asarray(space.high), space.shape, getattr(space, "dtype", "float32"))
         else:
             raise QLearnError(f"{name or 'this env'}'s action space {space!r} is not Discrete, Box or MultiDiscrete.")
-        return cls(tuple(obs.shape), _obs_dtype(obs.dtype), action, name)
+        return cls(tuple(obs.shape), _obs_dtype(obs.dtype), action, name, getattr(env, "goal_features", None))
 
     @classmethod
     def from_gymnasium(cls, env: Any, name: str | None = None) -> EnvSpec:

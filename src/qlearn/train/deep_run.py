@@ -14,6 +14,7 @@ params, target params, optimiser state, buffer and n-step window or rollout. Bot
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -198,6 +199,35 @@ def spec_from_meta(meta: dict) -> EnvSpec:
     """The env spec a checkpoint recorded; checkpoints before the env spec stored ``env_info``
     (observation shape and dtype, number of discrete actions)."""
     if "env_spec" in meta:
-        return EnvSpec.from_json(meta["env_spec"])
+        spec = EnvSpec.from_json(meta["env_spec"])
+        if "goal_features" not in meta["env_spec"]:  # written before specs named their env's goals
+            spec = dataclasses.replace(spec, goal_features=_recorded_env_goal_features(spec.name or meta.get("env")))
+        return spec
     info = meta["env_info"]
     return EnvSpec(tuple(info["obs_shape"]), info["obs_dtype"], Discrete(int(info["num_actions"])), meta.get("env"))
+
+
+def _recorded_env_goal_features(name: Any) -> tuple[int, ...] | None:
+    """The ``goal_features`` of the JAX env a checkpoint names (a registered name, or the repr of
+    a ``qlearn.make`` env with arguments, ``JaxEnv('key-door-jax', size=9)``), for a spec written
+    before specs carried them; None for any other env."""
+    import ast
+
+    from qlearn.envs import jax_envs
+
+    kwargs: dict = {}
+    if isinstance(name, str) and name.startswith("JaxEnv("):
+        try:
+            call = ast.parse(name, mode="eval").body
+            name = ast.literal_eval(call.args[0])
+            kwargs = {kw.arg: ast.literal_eval(kw.value) for kw in call.keywords}
+        except (SyntaxError, ValueError, IndexError, AttributeError):
+            return None
+    if name not in jax_envs.JAX_ENV_NAMES:
+        return None
+    try:
+        env, _ = jax_envs.make_jax_env(name, **kwargs)
+    except QLearnError:
+        return None
+    features = getattr(env, "goal_features", None)
+    return None if features is None else tuple(features)

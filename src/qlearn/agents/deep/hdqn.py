@@ -155,32 +155,10 @@ class HDQNConfig:
         size = spec.obs_shape[0]
         goals = self.goals
         if goals == "auto":
-            goals = _env_goal_features(spec.name)
-            goals = tuple(range(size)) if goals is None else goals
+            goals = tuple(range(size)) if spec.goal_features is None else spec.goal_features
         if max(goals) >= size:
             raise QLearnError(f"goals must be observation indices below {size} for {spec.describe()}, got {max(goals)}.")
         return tuple(goals)
-
-
-def _env_goal_features(name: str | None) -> tuple[int, ...] | None:
-    """The ``goal_features`` of the JAX env a spec names: a registered name, or the repr of a
-    ``qlearn.make`` env with arguments (``JaxEnv('key-door-jax', size=9)``); None for others."""
-    import ast
-
-    from qlearn.envs import jax_envs
-
-    kwargs: dict = {}
-    if isinstance(name, str) and name.startswith("JaxEnv("):
-        try:
-            call = ast.parse(name, mode="eval").body
-            name = ast.literal_eval(call.args[0])
-            kwargs = {kw.arg: ast.literal_eval(kw.value) for kw in call.keywords}
-        except (SyntaxError, ValueError, IndexError, AttributeError):
-            return None
-    if name not in ("key-door-jax",):  # building a gymnax env just to ask would import gymnax here
-        return None
-    env, _ = jax_envs.make_jax_env(name, **kwargs)
-    return tuple(env.goal_features)
 
 
 class ActorState(NamedTuple):
