@@ -106,8 +106,8 @@ class ActorWorker:
         self.agent = make_dqn(self.config, self.spec, total_steps)  # for what needs no values: actor.init
         # the actor's agent and the learner's own (one env stream, for the priorities), as built
         # inside the programs from the run-time values (the ε among them)
-        self._build = agent_builder("dqn", self.config, self.spec, total_steps)
-        self._build_learner = agent_builder("dqn", self.learner_config, self.spec, total_steps)
+        self._build = agent_builder(ApexConfig.learner_algo, self.config, self.spec, total_steps)
+        self._build_learner = agent_builder(ApexConfig.learner_algo, self.learner_config, self.spec, total_steps)
         self.values, self.learner_values = values_of(self.config), values_of(self.learner_config)
         self.handle = resolve_env(gym_env if gym_env is not None else env)
         self.key = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), 1 + index), incarnation)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from qlearn.agents.deep.common import help_text as _help
 from qlearn.agents.deep.dqn import DQNConfig
@@ -20,6 +21,8 @@ from qlearn.errors import QLearnError, check_range
 
 @dataclass(frozen=True)
 class ApexConfig(DQNConfig):
+    learner_algo: ClassVar[str] = "dqn"  # the registered algorithm whose actor and learner Ape-X runs
+
     prioritized: bool = field(default=True, metadata=_help("Prioritized replay; Ape-X needs it (priorities are what its actors compute)."))
     actors: int = field(default=4, metadata=_help("Actor processes, each with its own ε and num_envs envs."))
     address: str = field(default="", metadata=_help(

@@ -108,7 +108,7 @@ class ApexTrainer(TrainerBase):
         init_key, self.run_key = jax.random.split(jax.random.PRNGKey(self.seed))
         self.learner_state = self.agent.learner.init(init_key)
         # DQN's learner step built from the run-time values (inputs, not constants: apex.py)
-        build = agent_builder("dqn", self.learner_config, self.env.spec, self.steps)
+        build = agent_builder(ApexConfig.learner_algo, self.learner_config, self.env.spec, self.steps)
         self._values = values_of(self.learner_config)
         self._update = jit(lambda values, *args: build(values).learner.update(*args))
         self.env_steps = 0  # collected by all actors
@@ -323,7 +323,7 @@ class ApexTrainer(TrainerBase):
         n = len(self.returns)
         params = jax.tree.map(lambda x: np.asarray(x)[None], jax.device_get(self.agent.learner.actor_params(self.learner_state)))
         return ApexRun(
-            algo="dqn", config=config_dict(self.learner_config), env=self.env.name, env_spec=self.env.spec, seeds=1,
+            algo=ApexConfig.learner_algo, config=config_dict(self.learner_config), env=self.env.name, env_spec=self.env.spec, seeds=1,
             seed=self.seed, steps=self.env_steps, params=params,
             episode_returns=np.asarray(self.returns, np.float32).reshape(1, n),
             episode_lengths=np.asarray(self.lengths, np.int64).reshape(1, n), num_episodes=np.array([n]),
