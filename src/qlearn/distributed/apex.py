@@ -45,6 +45,7 @@ from qlearn.envs.spec import EnvSpec
 from qlearn.io.checkpoint import META_NAME, flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.replay import uniform
 from qlearn.train import compile as _compile
+from qlearn.train import deep_step
 from qlearn.train.compile import jit
 from qlearn.train.deep_setup import agent_builder, run_time_values
 
@@ -136,12 +137,9 @@ class ActorWorker:
                 k, step = xs
                 ka, ke = jax.random.split(k)
                 action, actor_state = agent.actor.act(actor_params, actor_state, obs, ka, step)
-                next_obs, env_state, reward, terminated, truncated, info = jax.vmap(env.step, (0, 0, 0, None))(
-                    jax.random.split(ke, E), env_state, action, params)
-                reward = reward.astype(jnp.float32)
-                tr = Transition(obs, action, reward, terminated, truncated, info["final_observation"])
+                tr, next_obs, env_state = deep_step.step_jax_envs(env, params, ke, env_state, obs, action)
                 actor_state, items, _ = agent.actor.observe(actor_state, tr, step)
-                return (actor_state, env_state, next_obs), (items, reward, jnp.logical_or(terminated, truncated))
+                return (actor_state, env_state, next_obs), (items, tr.reward, jnp.logical_or(tr.terminated, tr.truncated))
 
             steps = start + jnp.arange(self.rollout_length)
             keys = jax.random.split(key, self.rollout_length)
@@ -179,14 +177,9 @@ class ActorWorker:
             step = self.vec_step + t
             action, self.actor_state = self._act(self.values, learner_state, self.actor_state, self.obs, k, step)
             action = np.asarray(action).reshape(action_shape)
-            next_obs, reward, terminated, truncated, info = self.venv.step(action)
-            next_obs = np.asarray(next_obs, dtype)
+            next_obs, reward, terminated, truncated, final_obs = deep_step.step_gymnasium(self.venv, action, dtype)
             done = np.logical_or(terminated, truncated)
-            final_obs = next_obs.copy()
-            for i in np.flatnonzero(done):  # SAME_STEP autoreset: the true last observation is in info
-                final_obs[i] = np.asarray(info["final_obs"][i], dtype)
-            reward = np.asarray(reward, np.float32)
-            tr = Transition(self.obs, action, reward, np.asarray(terminated), np.asarray(truncated), final_obs)
+            tr = Transition(self.obs, action, reward, terminated, truncated, final_obs)
             self.actor_state, items = self._observe(self.values, self.actor_state, tr, step)
             out.append(items)
             rewards.append(reward)

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qlearn.agents.deep.protocol import DeepAgent, Transition
+from qlearn.agents.deep.protocol import DeepAgent
 from qlearn.backend import seed_devices
 from qlearn.train import deep_step
 from qlearn.train.compile import cached, jit, jit_once, options_key
@@ -82,13 +82,10 @@ def make_jax_driver(agent: DeepAgent, env: Any, env_params: Any, num_envs: int, 
         def body(c: DriverCarry, xs):
             k, step = xs
             action, agent_state = deep_step.act(agent, c.agent, c.obs, k[0], step)
-            obs, env_state, reward, terminated, truncated, info = jax.vmap(env.step, (0, 0, 0, None))(
-                jax.random.split(k[1], num_envs), c.env_state, action, env_params
-            )
-            reward = reward.astype(jnp.float32)
-            tr = Transition(c.obs, action, reward, terminated, truncated, info["final_observation"])
+            tr, obs, env_state = deep_step.step_jax_envs(env, env_params, k[1], c.env_state, c.obs, action)
             agent_state, metrics = deep_step.observe(agent, agent_state, tr, k[2], step)
-            done = jnp.logical_or(terminated, truncated)
+            done = jnp.logical_or(tr.terminated, tr.truncated)
+            reward = tr.reward
             ret = c.episode_return + reward
             length_ = c.episode_length + 1
             out = dict(metrics=metrics, done=done, episode_return=ret, episode_length=length_)

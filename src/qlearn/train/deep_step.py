@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from qlearn.agents.deep.protocol import DeepAgent, Transition
 
@@ -119,3 +120,27 @@ def chunk_means(metrics: dict, trained: jax.Array) -> dict:
         name: jnp.where(count > 0, jnp.sum(x * trained) / jnp.maximum(count, 1), jnp.nan)
         for name, x in metrics.items()
     }
+
+
+# -- one env step, the same in every driver ------------------------------------------------------
+def step_jax_envs(env: Any, env_params: Any, key: jax.Array, env_state: Any, obs: jax.Array, action: jax.Array):
+    """One step of a batch of gymnax-protocol envs (vmapped over the batch): ``(transition, next
+    obs, env state)``. The transition's ``next_obs`` is the episode's true last observation where
+    it ended (the env's ``final_observation``), the returned obs the next episode's first."""
+    next_obs, env_state, reward, terminated, truncated, info = jax.vmap(env.step, (0, 0, 0, None))(
+        jax.random.split(key, obs.shape[0]), env_state, action, env_params)
+    tr = Transition(obs, action, reward.astype(jnp.float32), terminated, truncated, info["final_observation"])
+    return tr, next_obs, env_state
+
+
+def step_gymnasium(venv: Any, action: np.ndarray, obs_dtype: Any):
+    """One step of a Gymnasium vector env with SAME_STEP autoreset (``host.make_vector``):
+    ``(next obs, reward, terminated, truncated, final obs)`` as numpy, where ``final obs`` is each
+    sub-env's true last observation where its episode ended (``info["final_obs"]``) and the next
+    obs elsewhere: what a transition stores as ``next_obs``."""
+    next_obs, reward, terminated, truncated, info = venv.step(action)
+    next_obs = np.asarray(next_obs, obs_dtype)
+    final_obs = next_obs.copy()
+    for i in np.flatnonzero(np.logical_or(terminated, truncated)):
+        final_obs[i] = np.asarray(info["final_obs"][i], obs_dtype)
+    return next_obs, np.asarray(reward, np.float32), np.asarray(terminated), np.asarray(truncated), final_obs

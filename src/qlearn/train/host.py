@@ -177,18 +177,10 @@ class HostDriver:
         self._logged.append(sent)
         for t in range(length):
             sent[t] = action.reshape(self._action_shape)
-            next_obs, reward, terminated, truncated, info = self.venv.step(sent[t])
-            next_obs = np.asarray(next_obs, dtype)
+            next_obs, reward, terminated, truncated, final_obs = deep_step.step_gymnasium(self.venv, sent[t], dtype)
             done = np.logical_or(terminated, truncated)
-            final_obs = next_obs.copy()
-            if done.any():
-                for i in np.flatnonzero(done):
-                    final_obs[i] = np.asarray(info["final_obs"][i], dtype)
-            reward = np.asarray(reward, np.float32)
-            tr = Transition(
-                obs, action, self._shape(reward), self._shape(np.asarray(terminated)),
-                self._shape(np.asarray(truncated)), self._shape(final_obs),
-            )
+            tr = Transition(obs, action, self._shape(reward), self._shape(terminated), self._shape(truncated),
+                            self._shape(final_obs))
             obs = self._shape(next_obs)
             state, action_j, acc = self._observe_act(
                 state, tr, obs, acc, values, run_keys, chunk_index, t, start_step + t
