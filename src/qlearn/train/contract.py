@@ -57,8 +57,9 @@ class Metrics(TypedDict, total=False):
     greedy_return: float  # the exact value of the greedy policy after this chunk, mean over seeds (marl)
 
 
-# Keys that trainers wrote before the schema, renamed when a checkpoint or a metrics log is read.
-_RENAMED = {"mean_return": "return_mean", "mean_length": "length_mean", "steps_per_second": "sps"}
+# Keys that trainers wrote before the schema, renamed when a checkpoint is read.
+_RENAMED = {"mean_return": "return_mean", "mean_length": "length_mean", "steps_per_second": "sps",
+            "env_steps_per_second": "sps"}
 
 
 def upgrade_metrics(records: list[dict], seeds: int) -> list[dict]:
