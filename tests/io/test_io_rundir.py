@@ -119,8 +119,18 @@ def test_recorder_logs_checkpoints_at_intervals_and_stops(tmp_path):
     assert t2.saved == []  # a finished run is saved by run.save, not here
 
 
-def test_restore_trainer_refuses_foreign_names(tmp_path):
-    with pytest.raises(QLearnError, match="not a qlearn trainer"):
-        restore_trainer("os:system", tmp_path)
-    with pytest.raises(QLearnError, match="does not have"):
-        restore_trainer("qlearn.train.tabular:NoSuchTrainer", tmp_path)
+def test_restore_trainer_finds_the_trainer_through_the_checkpoints_family(tmp_path):
+    """``--resume`` imports no module path from config.json: the checkpoint's kind names the
+    family, and the family its trainer, so a trainer class may move without breaking old runs."""
+    from qlearn.train.games import GameTrainer
+    from qlearn.train.tabular import TabularTrainer
+
+    for cls, env, algo in ((TabularTrainer, "gridworld", "q-learning"), (GameTrainer, "chicken", "iql")):
+        t = cls(env, algo, steps=400, seeds=2, chunk_size=200)
+        t.run_chunk()
+        t.checkpoint(tmp_path / algo)
+        back = restore_trainer(tmp_path / algo)
+        assert type(back) is cls and back.step == t.step
+        np.testing.assert_array_equal(back.q_tables(), t.q_tables())
+    with pytest.raises(QLearnError, match="holds no checkpoint"):
+        restore_trainer(tmp_path)

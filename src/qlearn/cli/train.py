@@ -226,9 +226,9 @@ def _resume(args: argparse.Namespace, out: Output) -> int:
             out.print(f"Run in {rundir.path} is complete (see {rundir.summary_path}).")
             out.result(summary)
             return 0
-    if not rundir.has_checkpoint() or not config.get("trainer"):
+    if not rundir.has_checkpoint():
         raise QLearnError(f"'{rundir.path}' has no checkpoint to resume from.")
-    trainer = restore_trainer(config["trainer"], rundir.checkpoint_path)
+    trainer = restore_trainer(rundir.checkpoint_path)
     step = int(getattr(trainer, "step", 0))
     rundir.truncate_metrics(step)
     kept = rundir.read_metrics()

@@ -82,9 +82,13 @@ def save_checkpoint(directory: str | os.PathLike, meta: dict[str, Any], arrays: 
     return directory
 
 
-def load_checkpoint(directory: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Read a checkpoint written by :func:`save_checkpoint`; raise QLearnError if it is unusable."""
-    directory = Path(directory)
+def read_checkpoint_meta(directory: str | os.PathLike) -> dict[str, Any]:
+    """The JSON meta of a checkpoint (its ``kind``, algorithm, budget ...) without reading its
+    arrays; QLearnError if it is unusable."""
+    return _read_record(Path(directory))["meta"]
+
+
+def _read_record(directory: Path) -> dict[str, Any]:
     if not directory.is_dir():
         raise QLearnError(f"run directory '{directory}' does not exist.")
     meta_path = directory / META_NAME
@@ -101,6 +105,13 @@ def load_checkpoint(directory: str | os.PathLike) -> tuple[dict[str, Any], dict[
         raise QLearnError(
             f"checkpoint '{meta_path}' has format version {version!r}; this qlearn reads version {FORMAT_VERSION}."
         )
+    return record
+
+
+def load_checkpoint(directory: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Read a checkpoint written by :func:`save_checkpoint`; raise QLearnError if it is unusable."""
+    directory = Path(directory)
+    record = _read_record(directory)
     npz_path = directory / str(record.get("arrays_file", ""))
     try:
         with np.load(npz_path, allow_pickle=False) as data:

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import errno
-import importlib
 import json
 import os
 import re
@@ -215,18 +214,15 @@ def trainer_name(trainer: Any) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
-def restore_trainer(name: str, directory: str | os.PathLike) -> Any:
-    """``TrainerClass.restore(directory)`` for the trainer class recorded in config.json."""
-    module, _, qualname = name.partition(":")
-    if not module.startswith("qlearn."):
-        raise QLearnError(f"run config names trainer '{name}', which is not a qlearn trainer.")
-    try:
-        cls = getattr(importlib.import_module(module), qualname)
-    except (ImportError, AttributeError):
-        raise QLearnError(f"run config names trainer '{name}', which this qlearn does not have.") from None
-    if not hasattr(cls, "restore"):
-        raise QLearnError(f"trainer '{name}' cannot resume from a checkpoint.")
-    return cls.restore(directory)
+def restore_trainer(directory: str | os.PathLike) -> Any:
+    """The trainer of the checkpoint in ``directory``, ready to continue: its family (the
+    checkpoint's ``kind``) names the trainer class, so a run directory resumes whatever module
+    that class lives in today (config.json's ``trainer`` is a record for readers, not imported)."""
+    from qlearn.agents.registry import get_family
+    from qlearn.io.checkpoint import read_checkpoint_meta
+
+    family = get_family(read_checkpoint_meta(directory).get("kind"))
+    return family.trainer_cls().restore(directory)
 
 
 def save_trainer_checkpoint(trainer: Any, directory: Path) -> None:
