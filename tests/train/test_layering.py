@@ -26,21 +26,25 @@ def _imports() -> dict[str, set[str]]:
     return graph
 
 
-def test_no_import_cycle_among_the_training_modules():
-    graph = _imports()
+def _assert_acyclic(graph: dict[str, set[str]]) -> None:
+    """A depth-first walk of ``graph``: the first cycle fails with its path."""
     state: dict[str, str] = {}
 
     def visit(module, path):
         state[module] = "open"
-        for dep in graph.get(module, ()):
+        for dep in sorted(graph.get(module, ())):
             assert state.get(dep) != "open", " -> ".join([*path, module, dep])
             if dep not in state:
                 visit(dep, [*path, module])
         state[module] = "done"
 
-    for module in graph:
+    for module in sorted(graph):
         if module not in state:
             visit(module, [])
+
+
+def test_no_import_cycle_among_the_training_modules():
+    _assert_acyclic(_imports())
 
 
 def test_the_drivers_do_not_import_the_trainer():
@@ -72,20 +76,7 @@ def _package_graph() -> dict[str, set[str]]:
 
 
 def test_no_import_cycle_in_the_whole_package():
-    graph = _package_graph()
-    state: dict[str, str] = {}
-
-    def visit(module, path):
-        state[module] = "open"
-        for dep in sorted(graph[module]):
-            assert state.get(dep) != "open", " -> ".join([*path, module, dep])
-            if dep not in state:
-                visit(dep, [*path, module])
-        state[module] = "done"
-
-    for module in sorted(graph):
-        if module not in state:
-            visit(module, [])
+    _assert_acyclic(_package_graph())
 
 
 def test_the_core_layers_do_not_import_the_shell():
