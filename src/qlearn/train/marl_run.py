@@ -69,13 +69,14 @@ class MarlRun(RunBase):
     ``episode_lengths`` (seeds, E) team returns, padded with NaN / -1; ``metrics`` one dict per
     chunk (loss, q_tot_mean, epsilon, return_mean, and on the built-in tasks greedy_return: the
     team return of each seed's greedy joint policy at the end of that chunk).
-    On a finite task (``game`` set): ``policy()`` (seeds, S, n) greedy actions,
+    On a finite task (``game`` set): ``greedy_policy()`` (seeds, S, n) greedy actions,
     ``greedy_return(gamma=1)`` exact per seed, ``optimal_return(gamma=1)`` the joint optimum,
-    ``q_tot(seed_index)`` Q_tot of every state and joint action, ``evaluate()`` = greedy_return.
+    ``q_tot(seed_index)`` Q_tot of every state and joint action, and ``evaluate(exact=True)`` =
+    ``greedy_return`` at the run's γ (the Run contract, ``qlearn.train.contract``).
     Recurrent agents (``agent="rnn"``) act on their history, not the state: ``greedy_return``
     plays their greedy policies out (``greedy_return_method`` says how: exactly from every start
     state on the built-in tasks, whose transitions are deterministic), and the methods of a
-    policy of the state or of one observation (``policy``, ``q_tot``, ``q_values``, ``predict``)
+    policy of the state or of one observation (``greedy_policy``, ``q_tot``, ``q_values``, ``predict``)
     raise a one-sentence error.
     """
 
