@@ -89,3 +89,21 @@ def test_format_1_saved_run_loads(expected):
     np.testing.assert_allclose(run.q_values(obs), expected["dqn_run/q"], **CROSS_MACHINE)
     np.testing.assert_array_equal(run.predict(obs), expected["dqn_run/q"].argmax(-1))
     assert run.steps == 400 and run.algo == "dqn"
+
+
+def test_goal_features_round_trip_and_older_specs_are_completed_from_their_env(monkeypatch):
+    """A spec records its env's goal features, as null where the env names none; a spec written
+    before specs carried them (no key) is completed from the JAX env it names, and only then."""
+    from qlearn.envs import jax_envs
+    from qlearn.envs.spec import EnvSpec
+    from qlearn.train.deep_run import spec_from_meta
+
+    env, params = jax_envs.make_jax_env("key-door-jax")
+    spec = EnvSpec.from_gymnax(env, params, "key-door-jax")
+    assert spec.goal_features == (0, 8, 72, 80, 40) and EnvSpec.from_json(spec.to_json()) == spec
+    old = {k: v for k, v in spec.to_json().items() if k != "goal_features"}
+    assert spec_from_meta({"env_spec": old}).goal_features == (0, 8, 72, 80, 40)
+    cart = EnvSpec.from_gymnax(*jax_envs.make_jax_env("CartPole-v1"), "CartPole-v1")
+    assert cart.to_json()["goal_features"] is None
+    monkeypatch.setattr(jax_envs, "make_jax_env", lambda *a, **k: pytest.fail("rebuilt an env it did not need"))
+    assert spec_from_meta({"env_spec": cart.to_json()}) == cart

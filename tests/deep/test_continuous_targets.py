@@ -84,6 +84,17 @@ def config_of(cls, n, **extra):
                learning_rate=1e-3, **extra)
 
 
+def prepared(make, config, n):
+    """An agent built from ``config``, the items its own actor stores from the transitions, the
+    same items worked out by hand (their discounts checked against the actor's), and a fresh
+    learner state: what every target test starts from."""
+    agent = make(config, SPEC, 100)
+    item = items_from_actor(agent, n)
+    g, disc, boot = items_by_hand(n)
+    np.testing.assert_allclose(np.asarray(item.discount), disc, rtol=1e-6)
+    return agent, item, (g, disc, boot), agent.learner.init(jax.random.PRNGKey(7))
+
+
 # -- NumPy nets: one hidden ReLU layer --------------------------------------------------------
 
 
@@ -151,13 +162,9 @@ def actor_critic_targets(state, boot, eps=None, clip=0.0, n_critics=2):
 def test_td3_target_is_the_min_of_the_twin_target_critics(n):
     """No smoothing noise (target_policy_noise 0): y = G + γ^m(1 − term)·min_i Q′_i(s′, μ′(s′)),
     with the minimum on critic 1 for some items and on critic 2 for others."""
-    agent = make_td3(config_of(TD3Config, n, target_policy_noise=0.0, policy_delay=1), SPEC, 100)
-    item = items_from_actor(agent, n)
-    g, disc, boot = items_by_hand(n)
+    agent, item, (g, disc, boot), state = prepared(
+        make_td3, config_of(TD3Config, n, target_policy_noise=0.0, policy_delay=1), n)
     np.testing.assert_allclose(np.asarray(item.reward), g, rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(item.discount), disc, rtol=1e-6)
-
-    state = agent.learner.init(jax.random.PRNGKey(7))
     state = state._replace(target_actor=shifted(state.actor, 1), target_critic=shifted(state.critic, 2))
     # offset Q′₂ so that Q′₂ − Q′₁ changes sign among the items that bootstrap
     live = disc > 0
@@ -181,10 +188,8 @@ def test_td3_target_policy_smoothing_and_both_clips_by_hand():
     (σ·normal(split(fold_in(key, 1), 1)[0])). The target actor is pushed toward the bounds so that
     both clips act on some entries (asserted)."""
     sigma, c = 0.4, 0.3
-    agent = make_td3(config_of(TD3Config, 1, target_policy_noise=sigma, target_noise_clip=c), SPEC, 100)
-    item = items_from_actor(agent, 1)
-    g, disc, boot = items_by_hand(1)
-    state = agent.learner.init(jax.random.PRNGKey(7))
+    agent, item, (g, disc, boot), state = prepared(
+        make_td3, config_of(TD3Config, 1, target_policy_noise=sigma, target_noise_clip=c), 1)
     target_actor = shifted(state.actor, 1)
     p = dict(target_actor["params"])
     p["TorchDense_0"] = {**p["TorchDense_0"], "bias": p["TorchDense_0"]["bias"] + jnp.array([1.2, -1.2])}
@@ -211,11 +216,7 @@ def test_td3_target_policy_smoothing_and_both_clips_by_hand():
 @pytest.mark.parametrize("n", [1, 2])
 def test_ddpg_target_is_the_target_critic_at_the_target_actor(n):
     """y = G + γ^m(1 − term)·Q′(s′, μ′(s′)); the online actor or critic would give another y."""
-    agent = make_ddpg(config_of(DDPGConfig, n), SPEC, 100)
-    item = items_from_actor(agent, n)
-    g, disc, boot = items_by_hand(n)
-    np.testing.assert_allclose(np.asarray(item.discount), disc, rtol=1e-6)
-    state = agent.learner.init(jax.random.PRNGKey(7))
+    agent, item, (g, disc, boot), state = prepared(make_ddpg, config_of(DDPGConfig, n), n)
     state = state._replace(target_actor=shifted(state.actor, 3, 0.6), target_critic=shifted(state.critic, 2))
     q_next = actor_critic_targets(state, boot, n_critics=1)[0]
     want = g + disc * q_next
@@ -237,11 +238,7 @@ def test_ddpg_target_is_the_target_critic_at_the_target_actor(n):
 @pytest.mark.parametrize("n", [1, 2])
 def test_naf_target_is_the_target_nets_value(n):
     """y = G + γ^m(1 − term)·V′(s′) (max_u Q′(s′, u) = V′(s′)); the online V would give another y."""
-    agent = make_naf(config_of(NAFConfig, n), SPEC, 100)
-    item = items_from_actor(agent, n)
-    g, disc, boot = items_by_hand(n)
-    np.testing.assert_allclose(np.asarray(item.discount), disc, rtol=1e-6)
-    state = agent.learner.init(jax.random.PRNGKey(7))
+    agent, item, (g, disc, boot), state = prepared(make_naf, config_of(NAFConfig, n), n)
     state = state._replace(target_params=shifted(state.params, 2))
     v_next = naf_np(state.target_params, boot)[0]
     live = disc > 0

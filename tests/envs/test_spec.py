@@ -118,3 +118,4 @@ def test_envs_import_nothing_from_agents_or_train():
                 [a.name for a in node.names] if isinstance(node, ast.Import) else [])
             for name in names:
                 assert not name.startswith(("qlearn.agents", "qlearn.train")), (path.name, name)
+

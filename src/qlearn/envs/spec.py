@@ -188,15 +188,15 @@ class EnvSpec:
 
     # -- JSON ------------------------------------------------------------------------------
     def to_json(self) -> dict:
-        out = {
+        return {
             "type": "env",
             "name": self.name,
             "observation": {"shape": list(self.obs_shape), "dtype": self.obs_dtype},
             "action": self.action_space.to_json(),
+            # always written (null: the env names none), so a reader can tell a spec written
+            # before specs carried goal features (no key) from one whose env has none
+            "goal_features": None if self.goal_features is None else list(self.goal_features),
         }
-        if self.goal_features is not None:
-            out["goal_features"] = list(self.goal_features)
-        return out
 
     @classmethod
     def from_json(cls, d: dict) -> EnvSpec:

@@ -466,11 +466,9 @@ class TabularTrainer(TrainerBase):
                 f"this qlearn reads versions 1 and {FORMAT_VERSION}."
             )
         spec = meta["env"]
-        if env is not None:
-            pass
-        elif spec is None:
+        if env is None and spec is None:
             env = cls._env_from_arrays(meta, arrays)
-        else:
+        elif env is None:
             from qlearn.envs.registry import make
 
             env = make(spec["name"], **spec.get("kwargs", {}))
