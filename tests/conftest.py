@@ -12,6 +12,7 @@ import os
 import tempfile
 
 import jax
+import pytest
 
 import qlearn.backend
 
@@ -21,3 +22,33 @@ jax.config.update("jax_compilation_cache_dir", os.environ.get(
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
+
+
+# --- the CLI in-process (tests/cli, tests/marl, tests/io) ---------------------------------------
+
+class Result:
+    def __init__(self, code, out, err):
+        self.code, self.out, self.err = code, out, err
+
+    def json(self):
+        import json
+
+        lines = self.out.strip().splitlines()
+        assert len(lines) == 1, f"--json must print exactly one line on stdout, got {self.out!r}"
+        return json.loads(lines[0])
+
+
+@pytest.fixture
+def cli(capsys, tmp_path, monkeypatch):
+    """Run ``qlearn ARGS`` in-process inside a temporary working directory."""
+    monkeypatch.chdir(tmp_path)
+
+    def run(*args: str) -> Result:
+        capsys.readouterr()
+        from qlearn.cli import main
+
+        code = main([str(a) for a in args])
+        captured = capsys.readouterr()
+        return Result(code, captured.out, captured.err)
+
+    return run
