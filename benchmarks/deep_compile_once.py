@@ -32,7 +32,8 @@ import time
 from pathlib import Path
 
 import qlearn as ql
-from qlearn.train import deep_driver, deep_eval
+from qlearn.train.deep import driver as deep_driver
+from qlearn.train.deep import evaluation as deep_eval
 
 HERE = Path(__file__).resolve().parent
 ENV = "CartPole-v1"

@@ -14,7 +14,7 @@ Variants, interleaved run by run so that the machine's load hits them alike:
 - ``baseline``: the library as of ``--baseline`` (``git archive`` of its ``src/`` into a
   temporary directory);
 - ``current``: this working tree's ``src/``;
-- ``current, ahead off``: the same with ``qlearn.train.deep.COMPILE_AHEAD = False`` (the init
+- ``current, ahead off``: the same with ``qlearn.train.deep.trainer.COMPILE_AHEAD = False`` (the init
   program compiles in the constructor, as before), to isolate that change.
 
 Per program (``derive_keys``, ``init``, ``run``: the chunk program) the child records JAX's own
@@ -60,8 +60,8 @@ def child(steps: int, eval_every: int, ahead: bool, first_only: bool = False) ->
     import jax.monitoring
 
     assert not jax.config.jax_compilation_cache_dir, "the persistent compilation cache must be off"
-    from qlearn.train import deep
-    from qlearn.train.deep import DeepTrainer, evaluate_deep
+    from qlearn.train.deep import trainer as deep
+    from qlearn.train.deep.trainer import DeepTrainer, evaluate_deep
 
     if not ahead:
         deep.COMPILE_AHEAD = False

@@ -67,7 +67,7 @@ def qlearn_run(env: str, hp: dict) -> list[list[float]]:
     from qlearn.backend import prepare_for_deep
 
     prepare_for_deep(SEEDS)
-    from qlearn.train.deep import evaluate_deep, train_deep
+    from qlearn.train.deep.trainer import evaluate_deep, train_deep
 
     evals: list = []
     callback = lambda trainer, _: evals.append(evaluate_deep(trainer.result(), 20).mean(axis=1).tolist())  # noqa: E731

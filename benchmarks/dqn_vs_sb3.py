@@ -75,7 +75,7 @@ def qlearn_run(algo: str, seed: int, steps: int, eval_every: int, stop_when_solv
     if warm_cache:
         enable_compile_cache()
     import gymnax  # noqa: F401  (imports before the clock, as SB3's)
-    from qlearn.train.deep import DeepTrainer, evaluate_deep
+    from qlearn.train.deep.trainer import DeepTrainer, evaluate_deep
 
     t0 = time.perf_counter()
     paused = 0.0

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import qlearn as ql
-from qlearn.train.tabular import TabularTrainer
+from qlearn.train.tabular.trainer import TabularTrainer
 
 HERE = Path(__file__).resolve().parent
 RUNS = {

@@ -35,7 +35,7 @@ import numpy as np
 import qlearn as ql
 from qlearn.agents.deep.hdqn import exact_values
 from qlearn.envs.jax_keydoor import KeyDoorJax
-from qlearn.train.deep import DeepTrainer
+from qlearn.train.deep.trainer import DeepTrainer
 
 HERE = Path(__file__).resolve().parent
 GAMMA = 0.9

@@ -58,7 +58,7 @@ def main(argv=None) -> dict:
     args = p.parse_args(argv)
 
     import qlearn as ql
-    from qlearn.train.marl_run import evaluate_jax
+    from qlearn.train.marl.run import evaluate_jax
 
     uptime = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     random_run = ql.train(ENV, algo="idqn", steps=26 * args.episodes, seeds=1, seed=99,

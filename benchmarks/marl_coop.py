@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import qlearn as ql
-from qlearn.envs.coop import iql_fixed_point, joint_optimum
+from qlearn.planning.coop import iql_fixed_point, joint_optimum
 
 ALGOS = ("idqn", "vdn", "qmix")
 OUT = Path(__file__).parent / "results"
@@ -52,7 +52,7 @@ def settings(args) -> list[dict]:
 
 
 def run_one(setting: dict, algo: str, seeds: int) -> dict:
-    from qlearn.train.marl import MarlTrainer
+    from qlearn.train.marl.trainer import MarlTrainer
 
     t0 = time.perf_counter()
     env = ql.make(setting["env"], **setting.get("env_kwargs", {}))

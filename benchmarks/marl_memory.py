@@ -29,7 +29,7 @@ OUT = Path(__file__).parent / "results"
 
 
 def run_one(algo: str, agent: str, delay: int, steps: int, seeds: int) -> dict:
-    from qlearn.train.marl import MarlTrainer
+    from qlearn.train.marl.trainer import MarlTrainer
 
     t0 = time.perf_counter()
     trainer = MarlTrainer(ql.make("cue-memory", delay=delay), algo, steps=steps, seeds=seeds, chunk_steps=1000,

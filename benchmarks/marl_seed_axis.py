@@ -12,7 +12,7 @@ import time
 
 
 def main() -> None:
-    from qlearn.train.marl import prepare_for_marl
+    from qlearn.train.marl.trainer import prepare_for_marl
 
     prepare_for_marl(8)  # before JAX's backend starts
     import jax
@@ -20,7 +20,7 @@ def main() -> None:
     import qlearn as ql
     from qlearn.agents.marl.learner import MarlLearner, Problem, QMIXConfig
     from qlearn.envs.coop import CoopJaxEnv
-    from qlearn.train import marl
+    from qlearn.train.marl import trainer as marl
 
     env = CoopJaxEnv(ql.make("two-step"))
     learner = MarlLearner(QMIXConfig(), Problem(2, 2, 3, 3), 20_000)

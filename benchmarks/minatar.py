@@ -80,7 +80,7 @@ def hyperparameters(algo: str, steps: int) -> dict:
 
 def run_pair(game: str, algo: str, steps: int, seeds: int, eval_every: int, episodes: int, record: dict,
              save, seed: int = 0) -> None:
-    from qlearn.train.deep import DeepTrainer, evaluate_deep
+    from qlearn.train.deep.trainer import DeepTrainer, evaluate_deep
 
     hp = hyperparameters(algo, steps)
     t0 = time.perf_counter()

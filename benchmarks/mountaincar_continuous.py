@@ -37,7 +37,7 @@ ZOO_SCORE, SOLVED = 93.5, 90.0
 
 def train_with_evals(env: str, seeds: int, steps: int, every: int, episodes: int, seed: int, algo: str,
                      on_eval=None) -> dict:
-    from qlearn.train.deep import DeepTrainer
+    from qlearn.train.deep.trainer import DeepTrainer
 
     trainer = DeepTrainer(env, algo, steps=steps, seeds=seeds, seed=seed, chunk_steps=every, **ZOO)
     evals, clock, first_chunk = [], 0.0, None

@@ -33,7 +33,7 @@ import numpy as np
 
 import qlearn as ql
 import jax
-from qlearn.train.tabular import TabularTrainer
+from qlearn.train.tabular.trainer import TabularTrainer
 
 ALPHA, GAMMA, EPSILON, LIMIT = 0.1, 0.99, 0.1, 200
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import qlearn as ql
-from qlearn.train.tabular import TabularTrainer
+from qlearn.train.tabular.trainer import TabularTrainer
 
 HERE = Path(__file__).resolve().parent
 SETTINGS = {"alpha": 0.5, "epsilon": 0.1, "gamma": 0.95}

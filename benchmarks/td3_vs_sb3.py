@@ -75,7 +75,7 @@ def qlearn_run(seed: int, seeds: int, window: int, max_steps: int, evaluate: boo
     import numpy as np
 
     import qlearn
-    from qlearn.train.deep import DeepTrainer, evaluate_deep
+    from qlearn.train.deep.trainer import DeepTrainer, evaluate_deep
 
     start = ZOO["learning_starts"]
     steps = max_steps if evaluate else start + window
@@ -187,8 +187,8 @@ def profile(rounds: int) -> dict:
 
     from qlearn.agents.deep.dqn import ReplayItem
     from qlearn.agents.deep.td3 import TD3Config, make_td3
-    from qlearn.train.deep_driver import make_jax_driver
-    from qlearn.train.deep_setup import build_agent, resolve_env
+    from qlearn.train.deep.driver import make_jax_driver
+    from qlearn.train.deep.setup import build_agent, resolve_env
 
     G, B = 50, 256
     handle = resolve_env("Pendulum-v1")

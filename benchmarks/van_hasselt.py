@@ -31,7 +31,7 @@ sys.path.insert(0, str(REPO / "src"))
 
 from qlearn.envs.registry import make  # noqa: E402
 from qlearn.planning import value_iteration  # noqa: E402
-from qlearn.train.tabular import TabularTrainer  # noqa: E402
+from qlearn.train.tabular.trainer import TabularTrainer  # noqa: E402
 
 GAMMA = 0.95
 GRID_STEPS, WINDOW = 10_000, 100

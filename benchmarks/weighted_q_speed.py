@@ -59,7 +59,7 @@ def learned_roulette_values(trials: int = 100):
     engine meets (a few σ are 0, many CDFs are 0 or 1), not random ones."""
     import jax.numpy as jnp
 
-    from qlearn.train.tabular import TabularTrainer
+    from qlearn.train.tabular.trainer import TabularTrainer
 
     tr = TabularTrainer("roulette", "weighted-q", steps=trials * 162, seeds=1, seed=0, chunk_size=trials * 162,
                         gamma=0.95, epsilon=1.0, alpha="poly:1")
@@ -113,7 +113,7 @@ def micro(repeats: int) -> dict:
 def end_to_end_child(variant: str, algo: str, trials: int) -> None:
     """Run in a subprocess: print one JSON line with env steps/s of a compiled chunk."""
     import qlearn.core.td as td
-    from qlearn.train.tabular import TabularTrainer
+    from qlearn.train.tabular.trainer import TabularTrainer
 
     if variant == "cumprod":
         td.gaussian_max_weights = cumprod_weights

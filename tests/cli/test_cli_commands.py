@@ -56,7 +56,7 @@ def test_run_directory_contents(trained):
     assert config["hyperparameters"] == {"alpha": 0.1, "gamma": 0.9, "exploration": "epsilon-greedy", "epsilon": 0.1,
                                          "temperature": 1.0, "c": 1.0, "q_init": 0.0}
     assert config["format_version"] == 1 and config["qlearn_version"] == ql.__version__
-    assert config["trainer"] == "qlearn.train.tabular:TabularTrainer"
+    assert config["trainer"] == "qlearn.train.tabular.trainer:TabularTrainer"
     records = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     chunks = [r for r in records if r["type"] == "chunk"]
     episodes = [r for r in records if r["type"] == "episode"]

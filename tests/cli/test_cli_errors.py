@@ -97,7 +97,7 @@ def test_disk_full_at_a_checkpoint_keeps_the_previous_one(cli, monkeypatch):
         real_savez(file, **arrays)
 
     monkeypatch.setattr(np, "savez", savez)
-    from qlearn.train import tabular
+    from qlearn.train.tabular import trainer as tabular
 
     monkeypatch.setattr(tabular, "CHUNK_SEED_STEPS", 0)  # 10,000-step chunks: three of them
     r = cli("train", "--steps", "30000", "--seeds", "1", "--quiet", "--no-plots", "--checkpoint-every", "0",

@@ -32,7 +32,7 @@ def test_disabled_progress_prints_nothing(capsys):
 def test_the_progress_of_a_real_deep_run_counts_episodes_per_seed(capsys):
     """The bar shows what a deep trainer's metrics say: episodes finished per seed so far (the
     deep trainer counted them per chunk over all seeds, which the bar had to guess)."""
-    from qlearn.train.deep import DeepTrainer
+    from qlearn.train.deep.trainer import DeepTrainer
 
     trainer = DeepTrainer("CartPole-v1", "dqn", steps=400, seeds=2, chunk_steps=200, net_arch=(8,), batch_size=8,
                           learning_starts=50)

@@ -24,7 +24,7 @@ BUDGET = ("--steps", "30000", "--seeds", "2", "--seed", "7", "--epsilon", "linea
 def _short_chunks(monkeypatch):
     """Chunks of 10,000 steps per seed (the minimum) instead of ~1M seed-steps, so that small
     runs have several chunk boundaries to interrupt at."""
-    from qlearn.train import tabular
+    from qlearn.train.tabular import trainer as tabular
 
     monkeypatch.setattr(tabular, "CHUNK_SEED_STEPS", 0)
 

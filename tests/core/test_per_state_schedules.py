@@ -8,7 +8,7 @@ import qlearn as ql
 from qlearn.agents.tabular.base import Clock, LearnerState
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError
-from qlearn.train.tabular import TabularTrainer
+from qlearn.train.tabular.trainer import TabularTrainer
 
 
 def _trainer(env, algo, **kw):

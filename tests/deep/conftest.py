@@ -4,7 +4,7 @@ default options, so their numbers are the ones users get."""
 
 import pytest
 
-from qlearn.train import deep
+from qlearn.train.deep import trainer as deep
 
 
 @pytest.fixture(autouse=True)

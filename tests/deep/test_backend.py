@@ -14,7 +14,7 @@ PROBE = r"""
 import hashlib, json, os, sys
 import numpy as np
 import qlearn
-from qlearn.train import deep
+from qlearn.train.deep import trainer as deep
 deep.COMPILER_OPTIONS["xla_backend_optimization_level"] = 0
 seeds = int(os.environ.get("PROBE_SEEDS", "1"))
 trainer = deep.DeepTrainer("CartPole-v1", "dqn", steps=1200, seeds=seeds, seed=5, chunk_steps=1200, learning_starts=200,

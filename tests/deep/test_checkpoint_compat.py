@@ -19,7 +19,7 @@ any change of a learning rule, and the episode returns exactly. Bit-for-bit resu
 machine is tested by the other checkpoint tests.
 
 PQN's numbers also moved in the last bits on purpose: since its λ became a run-time value (an
-input of the compiled program, ``qlearn.train.deep_setup``), its Q(λ) targets mix with 1 − λ
+input of the compiled program, ``qlearn.train.deep.setup``), its Q(λ) targets mix with 1 − λ
 computed in float32 instead of a constant folded in float64 (measured: within a relative 1e-6
 of the pre-split numbers, inside the same tolerance).
 """
@@ -34,7 +34,7 @@ import jax
 import numpy as np
 import pytest
 
-from qlearn.train.deep import DeepTrainer, load_deep
+from qlearn.train.deep.trainer import DeepTrainer, load_deep
 
 FIXTURES = Path(__file__).parent / "fixtures" / "deep_v1"
 
@@ -96,7 +96,7 @@ def test_goal_features_round_trip_and_older_specs_are_completed_from_their_env(m
     before specs carried them (no key) is completed from the JAX env it names, and only then."""
     from qlearn.envs import jax_envs
     from qlearn.envs.spec import EnvSpec
-    from qlearn.train.deep_run import spec_from_meta
+    from qlearn.train.deep.run import spec_from_meta
 
     env, params = jax_envs.make_jax_env("key-door-jax")
     spec = EnvSpec.from_gymnax(env, params, "key-door-jax")

@@ -11,8 +11,10 @@ import pytest
 from qlearn.agents.deep.dqn import DQNConfig, make_dqn
 from qlearn.backend import seed_devices
 from qlearn.envs.spec import Discrete, EnvSpec
-from qlearn.train import deep, deep_driver, deep_step
-from qlearn.train.deep import DeepTrainer
+from qlearn.train.deep import trainer as deep
+from qlearn.train.deep import driver as deep_driver
+from qlearn.train.deep import step as deep_step
+from qlearn.train.deep.trainer import DeepTrainer
 
 SMALL = dict(net_arch=(16,), buffer_size=600, learning_starts=64, batch_size=16, train_freq=4, gradient_steps=2,
              target_update_interval=32)

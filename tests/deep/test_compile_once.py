@@ -3,7 +3,7 @@ leaves (gymnax Pendulum's ``last_u = jnp.array(0.0)``): a second compile cost ~5
 
 import pytest
 
-from qlearn.train.deep import DeepTrainer
+from qlearn.train.deep.trainer import DeepTrainer
 
 
 def test_pendulum_chunk_program_compiles_once():
@@ -21,12 +21,14 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from qlearn.train import deep_driver, host  # noqa: E402
-from qlearn.train.deep import train_deep  # noqa: E402
+from qlearn.train.deep import driver as deep_driver  # noqa: E402
+
+from qlearn.train.deep import host
+from qlearn.train.deep.trainer import train_deep  # noqa: E402
 
 SMALL = dict(net_arch=(16,), buffer_size=600, learning_starts=64, batch_size=16, train_freq=4, gradient_steps=1,
              target_update_interval=32, n_step=1)
-# each changes only run-time fields of its Config (qlearn.train.deep_setup)
+# each changes only run-time fields of its Config (qlearn.train.deep.setup)
 CHANGES = {
     "dqn": ({"learning_rate": 1e-3, "gamma": 0.99, "tau": 1.0, "exploration_final_eps": 0.05},
             {"learning_rate": 3e-3, "gamma": 0.9, "tau": 0.5, "exploration_final_eps": 0.2,

@@ -21,7 +21,7 @@ from qlearn.agents.deep.protocol import Transition
 from qlearn.agents.deep.td3 import TD3Config, make_td3
 from qlearn.envs.spec import Box, Discrete, EnvSpec
 from qlearn.errors import QLearnError
-from qlearn.train.deep import DeepTrainer, train_deep
+from qlearn.train.deep.trainer import DeepTrainer, train_deep
 
 TINY = dict(net_arch=(16,), batch_size=16, buffer_size=1000, learning_starts=50)
 ALGOS = ("td3", "ddpg", "naf")
@@ -307,7 +307,7 @@ def test_discrete_spec_is_refused_before_anything_is_built():
 
 
 def test_gymnax_box_envs_by_name():
-    from qlearn.train.deep_setup import resolve_env
+    from qlearn.train.deep.setup import resolve_env
 
     assert resolve_env("Pendulum-v1").spec.action_space == Box(-2.0, 2.0, (1,))
     assert resolve_env("MountainCarContinuous-v0").spec.action_space == Box(-1.0, 1.0, (1,))

@@ -17,7 +17,7 @@ from qlearn.agents.deep.protocol import Transition
 from qlearn.agents.deep.td3 import TD3Config
 from qlearn.envs.spec import Box, EnvSpec
 from qlearn.errors import QLearnError
-from qlearn.train.deep import DeepTrainer, train_deep
+from qlearn.train.deep.trainer import DeepTrainer, train_deep
 
 SPEC = EnvSpec((2,), "float32", Box([-1.0, 0.0], [3.0, 0.5], (2,)))
 LOW, HIGH = np.array([-1.0, 0.0], np.float32), np.array([3.0, 0.5], np.float32)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from qlearn.errors import QLearnError
-from qlearn.train.deep import train_deep
+from qlearn.train.deep.trainer import train_deep
 from qlearn.viz.continuous import STATE_PLANES, StatePlane, continuous_plots, plot_state_map, state_map, state_plane
 
 TINY = dict(net_arch=(16,), batch_size=16, buffer_size=1000, learning_starts=50, steps=300, seeds=2, chunk_steps=150)

@@ -13,7 +13,7 @@ from qlearn.agents.registry import get_algo
 from qlearn.envs.jax_envs import make_jax_env
 from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.errors import QLearnError
-from qlearn.train.deep import DeepTrainer, load_deep, make_jax_driver, train_deep
+from qlearn.train.deep.trainer import DeepTrainer, load_deep, make_jax_driver, train_deep
 
 # tiny settings so each compiled program stays small
 TINY = dict(net_arch=(16,), buffer_size=2000, learning_starts=100, batch_size=16, train_freq=4, gradient_steps=1)
@@ -135,7 +135,7 @@ def test_all_options_together():
     # C51's Q is the mean of each action's distribution over the 11 atoms on [0, 50]
     # (NumPy from the raw logits; a bound such as 0 <= q <= 50 would hold by construction)
     from qlearn.agents.deep.dqn import make_network
-    from qlearn.train.deep import make_config
+    from qlearn.train.deep.trainer import make_config
 
     logits = np.asarray(make_network(make_config("dqn", run.config), run.env_spec).apply(
         jax.tree.map(lambda x: x[0], run.params), obs), np.float64)
@@ -246,7 +246,7 @@ def test_runs_on_unnamed_jax_envs_evaluate_on_their_own_env():
     """A JaxEnv with arguments has no name that rebuilds it: its evaluator must not be shared
     with another such env's (it once was, cached under the name None)."""
     import qlearn as ql
-    from qlearn.train.deep import resolve_env
+    from qlearn.train.deep.trainer import resolve_env
 
     kw = dict(steps=200, chunk_steps=200, net_arch=(8,), buffer_size=200, learning_starts=100, batch_size=8,
               train_freq=4, gradient_steps=1)

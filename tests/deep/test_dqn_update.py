@@ -6,7 +6,7 @@ new priorities.
 
 ``test_learner_step_by_hand`` gives DQN's learner step (``learner.update``) hand-made batches
 and weights. ``test_two_gradient_steps_by_hand`` goes through the driver's composition
-(``deep_step.observe``: the actor's item into the buffer, then sample → update → new
+(``deep.step.observe``: the actor's item into the buffer, then sample → update → new
 priorities): the batch is drawn at random (uniformly, or stratified by priority) and we do not
 rely on how the driver derives its sampling keys: every multiset of buffer slots the batch could
 be is worked out, the one whose loss equals the reported loss is the batch (the candidates'
@@ -29,7 +29,7 @@ from qlearn.agents.deep.dqn import DQNConfig, ReplayItem, make_dqn
 from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.replay import prioritized as per
 from qlearn.replay import uniform
-from qlearn.train import deep_step
+from qlearn.train.deep import step as deep_step
 
 GAMMA = 0.9
 LR = 0.01

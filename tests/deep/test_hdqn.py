@@ -15,7 +15,7 @@ from qlearn.agents.deep.protocol import Transition
 from qlearn.envs.jax_envs import make_jax_env
 from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError
-from qlearn.train.deep import DeepTrainer
+from qlearn.train.deep.trainer import DeepTrainer
 
 GAMMA = 0.9
 TINY = dict(net_arch=(32,), buffer_size=5000, meta_buffer_size=2000, learning_starts=200, batch_size=32,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from qlearn.errors import QLearnError
-from qlearn.train.deep import DeepTrainer, train_deep
+from qlearn.train.deep.trainer import DeepTrainer, train_deep
 
 
 class Counter(gym.Env):

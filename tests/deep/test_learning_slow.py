@@ -7,7 +7,7 @@ Target from the issue: with the default DQN config, the greedy mean return over 
 import numpy as np
 import pytest
 
-from qlearn.train.deep import evaluate_deep, train_deep
+from qlearn.train.deep.trainer import evaluate_deep, train_deep
 
 pytestmark = pytest.mark.slow
 

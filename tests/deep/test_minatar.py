@@ -9,7 +9,7 @@ import pytest
 
 import qlearn as ql
 from qlearn.agents.deep.pqn import PQNConfig, make_network
-from qlearn.train.deep_setup import resolve_env
+from qlearn.train.deep.setup import resolve_env
 
 import benchmark_scripts
 
@@ -63,7 +63,7 @@ def test_pqn_learns_breakout_at_one_million_steps():
     seed 0, 4 seeds, 2^20 steps, evaluated every 65 536): its final greedy means (32 episodes) were
     31.5 / 23.4 / 23.0 / 24.0 (every seed ≥ 18 from 720k steps on), against ≈ 9–10 for the MinAtar
     paper's DQN (training episodes) at 1M–5M frames. ≈ 22 min on the shared 2-core machine."""
-    from qlearn.train.deep import DeepTrainer, evaluate_deep
+    from qlearn.train.deep.trainer import DeepTrainer, evaluate_deep
 
     pqn_minatar = dict(num_envs=128, num_steps=32, num_epochs=2, num_minibatches=32, learning_rate=5e-4,
                        exploration_final_eps=0.05, exploration_fraction=0.1, q_lambda=0.65, net_arch=(128,))

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from qlearn.core.networks import QNetwork
-from qlearn.train.deep import train_deep
+from qlearn.train.deep.trainer import train_deep
 
 
 def _apply(net, obs):

@@ -19,7 +19,7 @@ from qlearn.agents.deep.dqn import DQNConfig, make_dqn
 from qlearn.agents.deep.protocol import Actor, DeepAgent, Learner, Transition
 from qlearn.envs.spec import Box, Discrete, EnvSpec
 from qlearn.replay import uniform
-from qlearn.train.deep import DeepTrainer
+from qlearn.train.deep.trainer import DeepTrainer
 
 GAMMA = 0.5
 T, E = 6, 2

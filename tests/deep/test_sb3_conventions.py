@@ -17,8 +17,8 @@ from qlearn.agents.deep.dqn import DQNConfig, make_dqn, sync_count, training_rou
 from qlearn.core.networks import QNetwork
 from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.errors import QLearnError
-from qlearn.train.deep import DeepTrainer
-from qlearn.train.deep_setup import make_config
+from qlearn.train.deep.trainer import DeepTrainer
+from qlearn.train.deep.setup import make_config
 
 SPEC = EnvSpec((4,), "float32", Discrete(2))
 # SB3 2.x DQN.__init__ defaults (and DQNPolicy's net_arch [64, 64]); checked against the signature

@@ -3,7 +3,7 @@ passes its options on to its Ray actors); the slow learning test keeps the defau
 
 import pytest
 
-from qlearn.train import deep
+from qlearn.train.deep import trainer as deep
 
 
 @pytest.fixture(autouse=True)

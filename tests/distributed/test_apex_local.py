@@ -17,7 +17,7 @@ from qlearn.distributed.apex import ActorWorker, ReplayServer
 from qlearn.distributed.cluster import INSTALL
 from qlearn.distributed.config import ApexConfig, actor_epsilons, dqn_config
 from qlearn.errors import QLearnError
-from qlearn.train.deep import resolve_env
+from qlearn.train.deep.trainer import resolve_env
 
 SMALL = dict(rollout_length=10, buffer_size=256, batch_size=8, gradient_steps=2, net_arch=(16,), n_step=3)
 

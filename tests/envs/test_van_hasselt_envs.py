@@ -69,7 +69,7 @@ def test_rebuilt_from_spec_and_exported():
 
 def test_monte_carlo_evaluation_samples_the_rewards():
     """The optimal path: four steps of −12 / +10, then +5: returns 5 + 22k − 48, k ~ Binomial(4, ½)."""
-    from qlearn.train.run import simulate_policy
+    from qlearn.planning.sampling import simulate_policy
 
     grid = ql.make("van-hasselt-grid")
     mdp = grid.to_mdp()

@@ -88,7 +88,7 @@ def test_same_seed_same_run_different_seeds_differ():
 
 @pytest.mark.heavy
 def test_checkpoint_resumes_bit_identically(tmp_path):
-    from qlearn.train.games import GameTrainer
+    from qlearn.train.games.trainer import GameTrainer
 
     full = ql.train("littman-soccer", algo="minimax-q", steps=6000, seeds=2, chunk_size=2000)
     t = GameTrainer("littman-soccer", "minimax-q", steps=6000, seeds=2, chunk_size=2000)

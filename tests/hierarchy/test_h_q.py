@@ -206,7 +206,7 @@ def test_same_seed_same_tables_other_seeds_other_tables():
 
 
 def test_checkpoint_resume_continues_bit_identically(tmp_path):
-    from qlearn.train.tabular import TabularTrainer
+    from qlearn.train.tabular.trainer import TabularTrainer
 
     whole = TabularTrainer("hdqn-chain", "h-q", episodes=600, seeds=2, chunk_size=500)
     whole.run()

@@ -13,7 +13,7 @@ from qlearn.agents.tabular.base import Problem
 from qlearn.agents.tabular.h_q import HQ, HQConfig
 from qlearn.agents.tabular.maxq_q import MaxQConfig, MaxQQ
 from qlearn.envs.hdqn_chain import LEFT, RIGHT
-from qlearn.train.run import simulate_policy
+from qlearn.planning.sampling import simulate_policy
 
 Z = 4.0  # standard errors
 S1, S2, S6 = 0, 1, 5  # hdqn-chain positions

@@ -122,8 +122,8 @@ def test_recorder_logs_checkpoints_at_intervals_and_stops(tmp_path):
 def test_restore_trainer_finds_the_trainer_through_the_checkpoints_family(tmp_path):
     """``--resume`` imports no module path from config.json: the checkpoint's kind names the
     family, and the family its trainer, so a trainer class may move without breaking old runs."""
-    from qlearn.train.games import GameTrainer
-    from qlearn.train.tabular import TabularTrainer
+    from qlearn.train.games.trainer import GameTrainer
+    from qlearn.train.tabular.trainer import TabularTrainer
 
     for cls, env, algo in ((TabularTrainer, "gridworld", "q-learning"), (GameTrainer, "chicken", "iql")):
         t = cls(env, algo, steps=400, seeds=2, chunk_size=200)

@@ -5,7 +5,7 @@ on a matrix game, DQN on gymnax CartPole, VDN on the two-step game), the run dir
 ``qlearn train ... --out DIR`` left after a Ctrl-C at the end of chunk 1, written at commit
 2fbb21e by ``fixtures/make_premove_rundirs.py``, and ``expected.npz``: the final checkpoint
 arrays of the same runs uninterrupted. ``config.json`` there names the trainer by its old
-module path (``qlearn.train.tabular:TabularTrainer``), which no longer exists: ``--resume``
+module path (``qlearn.train.tabular.trainer:TabularTrainer``), which no longer exists: ``--resume``
 finds the trainer through the family the checkpoint records.
 
 Resumed, every run must end with the uninterrupted run's arrays, and with those of the same
@@ -60,7 +60,7 @@ def test_a_premove_run_directory_resumes_to_the_uninterrupted_run(name, expected
             np.testing.assert_array_equal(resumed[key], want, err_msg=key)
 
     # today's code, the same command uninterrupted: the resumed run equals it bit for bit
-    from qlearn.train import tabular as tabular_trainer
+    from qlearn.train.tabular import trainer as tabular_trainer
 
     monkeypatch.setattr(tabular_trainer, "CHUNK_SEED_STEPS", 0)  # the fixtures' chunks of 10,000 steps
     assert cli("train", *_command(name), "--out", "fresh").code == 0

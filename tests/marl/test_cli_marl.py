@@ -45,7 +45,7 @@ def test_list_and_errors(cli):
 def test_a_run_going_wrong_prints_one_warning_line(cli, monkeypatch):
     """A QLearnWarning from the trainer (here a stand-in for the value-bound check) reaches the
     CLI's user as one 'warning:' line on stderr, and the run still finishes."""
-    from qlearn.train import marl
+    from qlearn.train.marl import trainer as marl
 
     monkeypatch.setattr(marl, "value_bound_warning", lambda *a: "qmix's values ran away.")
     r = cli("train", "two-step", "--algo", "qmix", *FLAGS, "--out", "run")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import qlearn as ql
-from qlearn.envs.coop import CoopJaxEnv, coop_corridor, iql_fixed_point, joint_optimum, two_step_game
+from qlearn.envs.coop import CoopJaxEnv, coop_corridor, two_step_game
+from qlearn.planning.coop import iql_fixed_point, joint_optimum
 from qlearn.errors import QLearnError
 
 

@@ -51,7 +51,7 @@ def test_unknown_jaxmarl_env():
 
 @pytest.mark.slow
 def test_jaxmarl_checkpoint_resume_is_bit_identical(tmp_path):
-    from qlearn.train.marl import MarlTrainer
+    from qlearn.train.marl.trainer import MarlTrainer
 
     hp = dict(learning_starts=50, batch_size=16, net_arch=(16,))
     whole = MarlTrainer(NAME, "vdn", steps=200, seeds=2, chunk_steps=100, **hp).train()
@@ -66,7 +66,7 @@ def test_jaxmarl_checkpoint_resume_is_bit_identical(tmp_path):
 
 @pytest.mark.slow  # compiling MPE into the episode-replay chunk
 def test_rnn_agents_replay_26_step_episodes(tmp_path):
-    from qlearn.train.marl import MarlTrainer
+    from qlearn.train.marl.trainer import MarlTrainer
 
     t = MarlTrainer(NAME, "vdn", steps=260, seeds=2, agent="rnn", train_freq=26, learning_starts=52, batch_size=4,
                     rnn_hidden_dim=16)

@@ -31,7 +31,7 @@ def test_host_loop_on_the_two_step_export(tmp_path):
 
 
 def test_host_checkpoint_restores_the_learner(tmp_path):
-    from qlearn.train.marl import MarlTrainer
+    from qlearn.train.marl.trainer import MarlTrainer
 
     t = MarlTrainer("pettingzoo:two-step", "vdn", steps=300, seeds=2, chunk_steps=150, **HP)
     t.run_chunk()
@@ -51,7 +51,7 @@ def test_host_resume_mid_episode_is_bit_identical(tmp_path):
     continues that episode and ends bit for bit as the uninterrupted run."""
     import jax
 
-    from qlearn.train.marl import MarlTrainer
+    from qlearn.train.marl.trainer import MarlTrainer
 
     kw = dict(steps=301, seeds=2, chunk_steps=151, **HP)
     whole = MarlTrainer("pettingzoo:two-step", "qmix", **kw).train()
@@ -75,7 +75,7 @@ def test_third_party_env_mpe2_simple_spread_resumes_bit_identical(tmp_path):
     pytest.importorskip("mpe2")
     import jax
 
-    from qlearn.train.marl import MarlTrainer
+    from qlearn.train.marl.trainer import MarlTrainer
 
     env = ql.make("pettingzoo:mpe2.simple_spread_v4")
     assert env.possible_agents == ["agent_0", "agent_1", "agent_2"]
@@ -111,7 +111,7 @@ def test_host_loop_reuses_its_programs_across_run_time_values():
     it alone (so it learns and acts with its own values, not the first run's)."""
     import jax
 
-    from qlearn.train import marl_host
+    from qlearn.train.marl import host as marl_host
 
     hp = dict(HP, exploration_final_eps=0.5)
     other = dict(hp, learning_rate=1e-3, gamma=0.9, exploration_initial_eps=0.0, exploration_final_eps=0.0)
@@ -148,7 +148,7 @@ def test_host_loop_rnn_agents_learn_the_two_step_export_and_resume_mid_episode(t
     memory and the episode in progress in the checkpoint) bit for bit."""
     import jax
 
-    from qlearn.train.marl import MarlTrainer
+    from qlearn.train.marl.trainer import MarlTrainer
 
     kw = dict(steps=1501, seeds=2, chunk_steps=751, **RNN)
     whole = MarlTrainer("pettingzoo:two-step", "qmix", **kw)

@@ -15,11 +15,12 @@ import pytest
 
 import qlearn as ql
 from qlearn.agents.marl.learner import AgentMemory, EpisodeBatch, MarlLearner, Problem, QMIXConfig, VDNConfig
-from qlearn.envs.coop import CoopJaxEnv, cue_memory, joint_optimum, joint_policy_value, longest_episode
+from qlearn.envs.coop import CoopJaxEnv, cue_memory, longest_episode
+from qlearn.planning.coop import joint_optimum, joint_policy_value
 from qlearn.envs.games import MarkovGame
 from qlearn.errors import QLearnError
-from qlearn.train.marl import MarlTrainer
-from qlearn.train.marl_episodes import greedy_evaluator
+from qlearn.train.marl.trainer import MarlTrainer
+from qlearn.train.marl.episodes import greedy_evaluator
 
 HP = dict(learning_starts=150, batch_size=16, target_update_interval=100, learning_rate=5e-3, net_arch=(16,),
           rnn_hidden_dim=16)
@@ -207,7 +208,7 @@ def test_same_seed_same_run_different_seeds_differ_and_resume_is_bit_identical(r
 def test_run_time_values_share_the_rnn_program(rnn_run):
     """learning_rate, γ and the ε schedule stay inputs of the rnn program: other values compile
     nothing new and give another run."""
-    from qlearn.train import marl
+    from qlearn.train.marl import trainer as marl
 
     programs = len(marl._PROGRAMS)
     hp = dict(HP, learning_rate=2e-3, gamma=0.9)

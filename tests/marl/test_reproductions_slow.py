@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import qlearn as ql
-from qlearn.envs.coop import iql_fixed_point, joint_optimum
+from qlearn.planning.coop import iql_fixed_point, joint_optimum
 
 pytestmark = pytest.mark.slow
 

@@ -12,7 +12,7 @@ import pytest
 
 import qlearn as ql
 from qlearn.errors import QLearnError
-from qlearn.train.marl import MarlTrainer
+from qlearn.train.marl.trainer import MarlTrainer
 
 HP = dict(net_arch=(16,), batch_size=16, learning_starts=50, target_update_interval=50, exploration_final_eps=1.0,
           learning_rate=5e-3)
@@ -115,7 +115,7 @@ def test_run_time_values_share_the_program_and_give_the_run_own_compile_gives(fi
     """learning_rate, γ and the ε schedule are inputs of the compiled chunk (MarlConfig.run_time):
     a run with other values compiles nothing new, and its numbers are those of a program
     compiled for it alone."""
-    from qlearn.train import marl
+    from qlearn.train.marl import trainer as marl
 
     other = dict(HP, learning_rate=2e-3, gamma=0.9, exploration_final_eps=0.2, exploration_fraction=0.3)
     programs = len(marl._PROGRAMS)
@@ -157,7 +157,7 @@ def test_jax_env_evaluation_plays_the_envs_last_step(finished):
     one short, leaving out the last step's reward) and nothing after the episode's end."""
     from types import SimpleNamespace
 
-    from qlearn.train.marl_run import evaluate_jax
+    from qlearn.train.marl.run import evaluate_jax
 
     run = SimpleNamespace(jax_env=_MPEClock(), learner=finished.learner, params=finished.params)
     np.testing.assert_array_equal(evaluate_jax(run, 2), np.full((3, 2), -6.0))
@@ -168,7 +168,7 @@ def test_value_bound_warning_by_hand():
     """|Q| ≤ R / (1 − γ) for rewards within ±R (R times the longest episode at γ = 1); a mean
     Q_tot more than ten times that, or NaN, is a diverged TD iteration."""
     from qlearn.agents.marl.learner import QMIXConfig, VDNConfig
-    from qlearn.train.marl import value_bound_warning
+    from qlearn.train.marl.trainer import value_bound_warning
 
     qmix, other = QMIXConfig.divergence_hint, VDNConfig.divergence_hint
 

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from qlearn.agents.marl.learner import Batch, IQLConfig, MarlLearner, Problem, QMIXConfig, VDNConfig
-from qlearn.envs.coop import CoopJaxEnv, joint_policy_value, two_step_game
+from qlearn.envs.coop import CoopJaxEnv, two_step_game
+from qlearn.planning.coop import joint_policy_value
 
 GAMMA = 0.99
 

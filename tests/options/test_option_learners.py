@@ -141,7 +141,7 @@ def test_user_options_round_trip_through_a_checkpoint(tmp_path):
 
 
 def test_same_shaped_option_sets_share_one_program():
-    from qlearn.train import tabular_engine
+    from qlearn.train.tabular import engine as tabular_engine
 
     env = ql.make("four-rooms")
     hallway = ql.options.hallway_options(env)

@@ -9,7 +9,7 @@ import pytest
 
 import qlearn as ql
 from qlearn.errors import QLearnError
-from qlearn.train import deep
+from qlearn.train.deep import trainer as deep
 
 SMALL = dict(net_arch=(16,), buffer_size=600, learning_starts=64, batch_size=16, train_freq=4, gradient_steps=1,
              target_update_interval=32, n_step=1, chunk_steps=256)

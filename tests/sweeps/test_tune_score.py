@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from qlearn.sweeps.tune import chunk_score
-from qlearn.train.deep import DeepTrainer
-from qlearn.train.marl import MarlTrainer
-from qlearn.train.tabular import TabularTrainer
+from qlearn.train.deep.trainer import DeepTrainer
+from qlearn.train.marl.trainer import MarlTrainer
+from qlearn.train.tabular.trainer import TabularTrainer
 
 
 @pytest.mark.parametrize("make", [

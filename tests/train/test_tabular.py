@@ -5,7 +5,7 @@ import pytest
 
 import qlearn as ql
 from qlearn.errors import QLearnError
-from qlearn.train.tabular import TabularTrainer
+from qlearn.train.tabular.trainer import TabularTrainer
 
 
 def chain(n=3, reward=1.0, time_limit=None):
@@ -266,7 +266,7 @@ def test_huge_budgets_are_clamped_or_refused():
 
 
 def test_a_second_run_with_the_same_shapes_compiles_nothing_and_uses_its_own_values():
-    from qlearn.train import tabular_engine as tabular
+    from qlearn.train.tabular import engine as tabular
 
     mdp = chain(4)
     ql.train(mdp, steps=50, seeds=2, alpha=0.1, gamma=0.9, epsilon=0.1)

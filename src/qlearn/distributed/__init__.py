@@ -18,7 +18,7 @@ DISTRIBUTED = register_family(Family(
     default_env="CartPole-v1",
     finite_env=False,
     prepare="qlearn.backend:prepare_for_deep",
-    resolve="qlearn.train.deep:resolve_env",
+    resolve="qlearn.train.deep.trainer:resolve_env",
     check="qlearn.distributed.trainer:check_env",
 ))
 

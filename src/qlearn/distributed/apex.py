@@ -21,7 +21,7 @@ copy of them:
   ``__init__`` again) starts from that snapshot.
 
 Compiling: the DQN agent of every program here is built inside it from DQN's run-time values
-(``DQNConfig.run_time``: ε, γ, the learning rate, τ; ``qlearn.train.deep_setup``), which are
+(``DQNConfig.run_time``: ε, γ, the learning rate, τ; ``qlearn.train.deep.setup``), which are
 the program's inputs. So the N actors, whose ε differ, and a later run that changes only those
 values, compile the same programs; with JAX's persistent compilation cache on in the driver
 (``qlearn.backend.enable_compile_cache``; ``qlearn train`` turns it on), every process uses the
@@ -45,9 +45,9 @@ from qlearn.envs.spec import EnvSpec
 from qlearn.io.checkpoint import META_NAME, flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.replay import uniform
 from qlearn.train import compile as _compile
-from qlearn.train import deep_step
-from qlearn.train.compile import jit
-from qlearn.train.deep_setup import agent_builder, run_time_values
+from qlearn.train.deep import step as deep_step
+from qlearn.train.compile import jit, run_time_values
+from qlearn.train.deep.setup import agent_builder
 
 SNAPSHOT_FORMAT = 1
 
@@ -96,7 +96,7 @@ class ActorWorker:
         prepare_for_deep(1)  # before this process starts JAX's backend
         _use_options(compiler_options, cache_dir)
         from qlearn.distributed.config import ApexConfig, dqn_config
-        from qlearn.train.deep_setup import resolve_env
+        from qlearn.train.deep.setup import resolve_env
 
         self.index, self.epsilon, self.replay = index, float(epsilon), replay
         apex = ApexConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.items()})
@@ -155,7 +155,7 @@ class ActorWorker:
 
     # -- Gymnasium envs: a SyncVectorEnv stepped from Python -----------------------------------
     def _init_gymnasium(self, env_seed: int) -> None:
-        from qlearn.train.host import make_vector
+        from qlearn.train.deep.host import make_vector
 
         build = self._build
         self.venv = make_vector(self.handle, self.num_envs)

@@ -49,9 +49,9 @@ from qlearn.train import compile as _compile
 from qlearn.train.compile import jit
 from qlearn.train.contract import episode_metrics
 from qlearn.train.trainer import TrainerBase
-from qlearn.train.deep import DeepRun, resolve_env
-from qlearn.train.deep_run import run_from_checkpoint
-from qlearn.train.deep_setup import agent_builder
+from qlearn.train.deep.trainer import DeepRun, resolve_env
+from qlearn.train.deep.run import run_from_checkpoint
+from qlearn.train.deep.setup import agent_builder
 
 APEX_FORMAT = 1
 QUEUED = 2  # run() tasks queued per actor: it starts the next rollout while the driver trains
@@ -72,7 +72,7 @@ def check_env(algo: str, config: ApexConfig, env: Any) -> None:
 
 @dataclass
 class ApexRun(DeepRun):
-    """A :class:`~qlearn.train.deep_run.DeepRun` of the DQN network an Ape-X run trained:
+    """A :class:`~qlearn.train.deep.run.DeepRun` of the DQN network an Ape-X run trained:
     ``algo`` and ``config`` are that network's DQN ones (so predict, q_values, evaluate and
     the plots are the deep family's), ``apex`` is what trained it (``algo`` "apex-dqn", its
     whole config, the actors' ε, actors replaced, learner rounds)."""

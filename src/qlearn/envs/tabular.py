@@ -281,7 +281,7 @@ class TabularMDP:
     def sample_step(self, s: np.ndarray, a: np.ndarray, rng: np.random.Generator):
         """One sampled transition from each of the states ``s`` by the actions ``a`` (int vectors,
         numpy): (next states, rewards (float64, discrete distributions and Gaussian noise sampled),
-        terminates). The sampler every Monte Carlo evaluation uses (``qlearn.train.run``)."""
+        terminates). The sampler every Monte Carlo evaluation uses (``qlearn.planning.sampling``)."""
         succ = self.successors
         n = len(s)
         cum = succ.cum_prob[s, a]

@@ -2,7 +2,7 @@
 
 A deep agent names the buffer it learns from as a :class:`Replay` (``uniform.make``,
 ``prioritized.make``, ``rollout.make``); the drivers keep the buffer's state outside the actor
-and the learner and compose them (``qlearn.train.deep_step``): the actor's items go to ``add``,
+and the learner and compose them (``qlearn.train.deep.step``): the actor's items go to ``add``,
 and in a training round ``sample`` gives a batch, its indices and importance weights, the
 learner's TD errors go back to ``update_priorities``.
 

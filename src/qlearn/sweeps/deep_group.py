@@ -2,11 +2,11 @@
 hyperparameters (DQN's learning rate, γ, τ, ε schedule; PQN's also λ) run as seeds of one chunk.
 
 The jitted deep driver builds its agent inside the program from one set of run-time values per
-seed (``qlearn.train.deep_setup``), so trainers with one
-:meth:`~qlearn.train.deep.DeepTrainer.group_key` — the same program, env, length, chunking and
+seed (``qlearn.train.deep.setup``), so trainers with one
+:meth:`~qlearn.train.deep.trainer.DeepTrainer.group_key` — the same program, env, length, chunking and
 progress — can run together: their carries (params, optimiser states, replay buffers, env
 states), run keys and values are laid end to end along the seed axis, one chunk runs, and each
-trainer books its slice (:meth:`~qlearn.train.deep.DeepTrainer.absorb_chunk`) as if it had run
+trainer books its slice (:meth:`~qlearn.train.deep.trainer.DeepTrainer.absorb_chunk`) as if it had run
 alone. A seed's numbers do not depend on how many seeds share the program (the driver runs them
 in turn, ``lax.map``), so with ``seeds`` ≥ 2 config c's seed k is bit for bit seed k of
 ``qlearn.train(..., seeds=seeds, seed=seed)`` of config c. With ``seeds=1`` a run alone compiles
@@ -33,7 +33,7 @@ class DeepGroup:
     chunk at a time; ``describe(i)`` names member i in an error."""
 
     def __init__(self, members: list, describe=None) -> None:
-        from qlearn.train.deep_driver import cached_jax_driver
+        from qlearn.train.deep.driver import cached_jax_driver
 
         keys = {m.group_key() for m in members}
         if len(keys) != 1 or None in keys:

@@ -1,10 +1,10 @@
 """Many tabular trainers, one compiled program: the configs of a sweep run as seeds of one chunk.
 
 The tabular engine's chunk takes one set of hyperparameters per seed
-(``qlearn.train.tabular_engine``), so trainers that differ only in the *values* of their
+(``qlearn.train.tabular.engine``), so trainers that differ only in the *values* of their
 hyperparameters (α, γ, ε, a schedule's numbers, q_init ...) can run as one: their states are
 laid end to end along the seed axis, their hyperparameters likewise, and each chunk's outputs
-are handed back to each trainer (:meth:`~qlearn.train.tabular.TabularTrainer.absorb_chunk`),
+are handed back to each trainer (:meth:`~qlearn.train.tabular.trainer.TabularTrainer.absorb_chunk`),
 which books them exactly as if it had run alone. So config c's seed k is bit for bit the run
 ``qlearn.train(..., seeds=n, seed=seed)`` of config c gives as its seed k (the same random
 streams: the configs of a sweep see common random numbers), whatever else shares the program.
@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from qlearn.backend import seed_devices
-from qlearn.train.tabular_engine import EngineState, compiled_chunk
+from qlearn.train.tabular.engine import EngineState, compiled_chunk
 
 
 def group_key(trainer: Any) -> tuple:

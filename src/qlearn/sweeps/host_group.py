@@ -3,8 +3,8 @@ only in run-time hyperparameters (DQN's learning rate, γ, τ, ε schedule...) s
 
 The host loop makes one jitted call per vector step for all of a trainer's seeds, and on small
 networks that call's fixed cost is most of a step. Trainers with one
-:meth:`~qlearn.train.deep.DeepTrainer.group_key` (it starts with ``"host"``) share one
-:class:`~qlearn.train.host.HostDriver` here: its vector env holds every member's envs end to end,
+:meth:`~qlearn.train.deep.trainer.DeepTrainer.group_key` (it starts with ``"host"``) share one
+:class:`~qlearn.train.deep.host.HostDriver` here: its vector env holds every member's envs end to end,
 each reset with the seeds its own run gives it (member m's env j gets ``seed_m + j``, as
 Gymnasium seeds a vector env from one int), and its programs see the members' seeds as one seed
 axis with each seed's run-time values and run key. Each chunk the members' carries (agent
@@ -35,7 +35,7 @@ class HostGroup:
     together one chunk at a time; ``describe(i)`` names member i in an error."""
 
     def __init__(self, members: list, describe=None) -> None:
-        from qlearn.train.host import HostDriver
+        from qlearn.train.deep.host import HostDriver
 
         keys = {m.group_key() for m in members}
         if len(keys) != 1 or None in keys or next(iter(keys))[0] != "host":
@@ -62,7 +62,7 @@ class HostGroup:
         return all(m.done for m in self.members)
 
     def _carry(self):
-        from qlearn.train.host import HostCarry
+        from qlearn.train.deep.host import HostCarry
 
         cs = [m.carry for m in self.members]
         return HostCarry(_concat([c.agent for c in cs]), np.concatenate([c.obs for c in cs]),
@@ -71,7 +71,7 @@ class HostGroup:
 
     def run_chunk(self) -> float:
         """Advance every member by one chunk; returns the chunk's wall-clock seconds."""
-        from qlearn.train.host import HostCarry
+        from qlearn.train.deep.host import HostCarry
 
         first = self.members[0]
         length = first.next_chunk_length()

@@ -45,7 +45,7 @@ def _group_chunk(member_seeds: int, total_seeds: int) -> int:
     per-seed output buffers of all the group's seeds stay under the engine's bound. (Not the
     length a run of ``total_seeds`` seeds would choose: a sweep gains nothing from progress
     that fine, and each chunk costs a transfer of every member's state.)"""
-    from qlearn.train import tabular as t
+    from qlearn.train.tabular import trainer as t
 
     chunk = max(t.DEFAULT_CHUNK, t.CHUNK_SEED_STEPS // member_seeds)
     return max(1, min(chunk, t.MAX_CHUNK_ELEMENTS // total_seeds))

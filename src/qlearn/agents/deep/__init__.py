@@ -15,7 +15,7 @@ from qlearn.agents.registry import Family, register_algo, register_family
 
 DEEP = register_family(Family(
     name="deep",
-    trainer="qlearn.train.deep:DeepTrainer",
+    trainer="qlearn.train.deep.trainer:DeepTrainer",
     description="deep agents on JAX envs (one jitted program) and Gymnasium envs (host loop)",
     budgets=("steps",),
     default_budget=100_000,
@@ -23,8 +23,8 @@ DEEP = register_family(Family(
     default_env="CartPole-v1",
     finite_env=False,
     prepare="qlearn.backend:prepare_for_deep",
-    resolve="qlearn.train.deep:resolve_env",
-    check="qlearn.train.deep_setup:check_agent",
+    resolve="qlearn.train.deep.trainer:resolve_env",
+    check="qlearn.train.deep.setup:check_agent",
     sweep_batching="deep",
 ))
 

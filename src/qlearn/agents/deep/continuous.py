@@ -106,7 +106,7 @@ class ContinuousConfig:
 
     default_env: ClassVar[str] = "Pendulum-v1"  # the CLI's env when none is named (the family's is CartPole-v1)
     # Read by the agents only as JAX values: inputs of the compiled program, one per seed, so a
-    # run or a sweep that changes only these compiles nothing (``qlearn.train.deep_setup``).
+    # run or a sweep that changes only these compiles nothing (``qlearn.train.deep.setup``).
     # (target_policy_noise is not among them: TD3 skips the smoothing in Python when it is 0.)
     run_time: ClassVar[tuple[str, ...]] = ("learning_rate", "gamma", "tau", "noise_std")
     # Named sets of defaults: ``preset="sb3"`` fills every field the user did not give with

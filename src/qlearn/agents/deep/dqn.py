@@ -13,7 +13,7 @@
 In the deep protocol (``protocol.py``) DQN is an ε-greedy actor that keeps a per-env window of
 the last ``n_step`` transitions and turns it into replay items, a learner that owns the online
 and target nets, Adam and the target updates, and a uniform or prioritized replay buffer that
-neither holds (the drivers compose the three: ``qlearn.train.deep_step``).
+neither holds (the drivers compose the three: ``qlearn.train.deep.step``).
 
 Hyperparameter names and their units follow Stable-Baselines3's ``DQN`` so an RL Zoo config
 runs unchanged: ``train_freq`` counts vector steps, ``target_update_interval`` and
@@ -87,7 +87,7 @@ class DQNConfig:
     v_max: float = field(default=10.0, metadata=_help("Highest atom of the C51 support."))
 
     # Read by the agent only as JAX values: inputs of the compiled program, one per seed, so a
-    # run or a sweep that changes only these compiles nothing (``qlearn.train.deep_setup``).
+    # run or a sweep that changes only these compiles nothing (``qlearn.train.deep.setup``).
     run_time: ClassVar[tuple[str, ...]] = (
         "learning_rate", "gamma", "tau", "exploration_fraction", "exploration_initial_eps", "exploration_final_eps",
     )

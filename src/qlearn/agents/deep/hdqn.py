@@ -102,7 +102,7 @@ class HDQNConfig:
     goals: Any = field(default="auto", metadata=_help("Observation entries that are goals (a list of indices), or auto: the env's goal_features, else every entry.", "auto|I,J,..."))
 
     # Read by the agent only as JAX values: inputs of the compiled program, one per seed, so a
-    # run or a sweep that changes only these compiles nothing (``qlearn.train.deep_setup``).
+    # run or a sweep that changes only these compiles nothing (``qlearn.train.deep.setup``).
     run_time: ClassVar[tuple[str, ...]] = (
         "learning_rate", "gamma", "tau", "exploration_fraction", "exploration_initial_eps", "exploration_final_eps",
     )

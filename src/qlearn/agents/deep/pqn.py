@@ -51,7 +51,7 @@ class PQNConfig:
     lr_linear_decay: bool = field(default=True, metadata=_help("Decay the learning rate linearly to 0 over the run."))
     torso: str = field(default="auto", metadata=_help("Network torso: mlp, conv or auto (conv for 3-D observations)."))
 
-    # Read by the agent only as JAX values (``qlearn.train.deep_setup``): a run or a sweep that
+    # Read by the agent only as JAX values (``qlearn.train.deep.setup``): a run or a sweep that
     # changes only these compiles nothing.
     run_time: ClassVar[tuple[str, ...]] = (
         "learning_rate", "gamma", "q_lambda", "exploration_fraction", "exploration_initial_eps", "exploration_final_eps",

@@ -28,7 +28,7 @@ the registry's ``learner``). All its functions are pure, jittable and unbatched 
   else None (NAF, DDPG, TD3); ``action_values(params, obs, actions)``: Q(s, a) at given env
   actions (continuous agents, for inspection and the Q(s, ·) plot), else None.
 
-The drivers compose these in one vector step (``qlearn.train.deep_step``): ``actor.act`` →
+The drivers compose these in one vector step (``qlearn.train.deep.step``): ``actor.act`` →
 env step → ``actor.observe`` → ``replay.add`` → if ``train_now``: ``replay.sample`` →
 ``learner.update`` → ``replay.update_priorities``. The jitted driver runs that inside
 ``lax.scan``, the host loop once per Gymnasium step; Ape-X (Horgan et al. 2018) would run actors
@@ -81,7 +81,7 @@ class Learner(NamedTuple):
     # (learner_state, batch, weights, key, step) -> (learner_state, td_errors, metrics)
     actor_params: Callable[[Any], Any]  # learner state -> the params actors and greedy_action use
     # the metrics ``update`` returns, {name: jax.ShapeDtypeStruct}, where the learner declares them;
-    # None: the drivers trace a training round abstractly to find them (``deep_step.metric_shapes``)
+    # None: the drivers trace a training round abstractly to find them (``deep.step.metric_shapes``)
     metrics: dict | None = None
 
 

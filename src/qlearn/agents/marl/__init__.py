@@ -1,5 +1,5 @@
 """Deep cooperative multi-agent value learners — IQL (independent DQN), VDN and QMIX — in the
-``marl`` family (trainer ``qlearn.train.marl.MarlTrainer``): many seeds in one jitted program on
+``marl`` family (trainer ``qlearn.train.marl.trainer.MarlTrainer``): many seeds in one jitted program on
 the built-in JAX cooperative tasks (``qlearn.envs.coop``), and the host loop on PettingZoo
 parallel envs (``"pettingzoo:MODULE"``)."""
 
@@ -10,16 +10,16 @@ from qlearn.agents.registry import Family, register_algo, register_family
 
 MARL = register_family(Family(
     name="marl",
-    trainer="qlearn.train.marl:MarlTrainer",
+    trainer="qlearn.train.marl.trainer:MarlTrainer",
     description="deep cooperative multi-agent value learners (IQL, VDN, QMIX), many seeds in one jitted program",
     budgets=("steps",),
     default_budget=10_000,
     default_seeds=8,
     default_env="two-step",
     finite_env=False,
-    prepare="qlearn.train.marl_setup:prepare_for_marl",
-    resolve="qlearn.train.marl_setup:resolve_marl_env",
-    check="qlearn.train.marl_setup:check_marl_env",
+    prepare="qlearn.train.marl.setup:prepare_for_marl",
+    resolve="qlearn.train.marl.setup:resolve_marl_env",
+    check="qlearn.train.marl.setup:check_marl_env",
 ))
 
 register_algo("idqn", IQLConfig,

@@ -12,7 +12,7 @@ from qlearn.agents.registry import Family, register_algo, register_family
 
 GAMES = register_family(Family(
     name="games",
-    trainer="qlearn.train.games:GameTrainer",
+    trainer="qlearn.train.games.trainer:GameTrainer",
     description="multi-agent tabular learners on finite Markov games, many seeds in one jitted program",
     budgets=("steps", "episodes"),
     default_budget=100_000,
@@ -20,8 +20,8 @@ GAMES = register_family(Family(
     default_env="littman-soccer",
     finite_env=False,  # its env is a Markov game, resolved by resolve_game (not a finite MDP)
     prepare="qlearn.backend:prepare_for_tabular",
-    resolve="qlearn.train.games:resolve_game",
-    check="qlearn.train.games:check_game",
+    resolve="qlearn.train.games.trainer:resolve_game",
+    check="qlearn.train.games.trainer:check_game",
     sweep_batching="tabular",
 ))
 

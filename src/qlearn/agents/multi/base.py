@@ -1,7 +1,7 @@
 """What the multi-agent tabular learners share.
 
 A game learner is a :class:`~qlearn.agents.tabular.base.TabularLearner` of the joint action: the
-engine (``qlearn.train.tabular_engine``) runs a game lowered to its joint-action MDP, so the
+engine (``qlearn.train.tabular.engine``) runs a game lowered to its joint-action MDP, so the
 learner's ``policy`` returns the distribution of the joint action ``a = ravel(a_1, ..., a_n)``
 (the product of the agents' own distributions: they act independently) and its ``update`` gets
 the joint action and the reward vector (one entry per agent). Each agent's mixed strategy is

@@ -18,7 +18,7 @@ from qlearn.agents.tabular.weighted_q import WeightedQ, WeightedQConfig
 
 TABULAR = register_family(Family(
     name="tabular",
-    trainer="qlearn.train.tabular:TabularTrainer",
+    trainer="qlearn.train.tabular.trainer:TabularTrainer",
     description="tabular learners on finite MDPs, many seeds in one jitted program",
     budgets=("episodes", "steps"),
     default_budget=1000,

@@ -6,7 +6,7 @@ A tabular learner is one class, built once per run from its Config and the probl
 - the **state** it keeps per seed, a :class:`LearnerState` of ``tables`` (a dict of arrays: Q,
   a second table, visit counts, per-step tables ...) and ``carry`` (any per-seed pytree it needs
   between steps, such as Sarsa's already-chosen next action). The engine
-  (``qlearn.train.tabular``) carries, checkpoints and restores both without looking inside;
+  (``qlearn.train.tabular.trainer``) carries, checkpoints and restores both without looking inside;
 - ``hyper()``: its hyperparameters, and any per-run arrays (the options' initiation sets,
   policies and terminations), as arrays. They are *arguments* of the compiled program, not
   constants in it, so a second run that differs only in α, γ, ε, a schedule's numbers or the

@@ -18,8 +18,8 @@ import numpy as np
 from qlearn.agents.tabular.base import Problem
 from qlearn.errors import QLearnError, check_range
 from qlearn.planning.sampling import simulate_policy
-from qlearn.train.run import Run
-from qlearn.train.tabular import TabularTrainer
+from qlearn.train.tabular.run import Run
+from qlearn.train.tabular.trainer import TabularTrainer
 
 
 def resolve_game(env: Any):

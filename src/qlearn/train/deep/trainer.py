@@ -1,14 +1,14 @@
 """Training deep agents: :class:`DeepTrainer`, ``train_deep`` and ``load_deep``.
 
 The trainer runs any agent of the deep protocol (``qlearn.agents.deep.protocol``) in chunks:
-JAX envs through the jitted driver (``deep_driver``: one compiled ``lax.scan`` per chunk for all
+JAX envs through the jitted driver (``deep.driver``: one compiled ``lax.scan`` per chunk for all
 seeds), Gymnasium envs (``"gymnasium:CartPole-v1"`` or a ``gymnasium.Env`` object) through the
-host loop (``host``); both step the agent with the same ``deep_step`` functions. Between chunks
+host loop (``host``); both step the agent with the same ``deep.step`` functions. Between chunks
 it collects episodes and metrics, checks for divergence, calls the callback and checkpoints.
 
-The pieces, each in its own module: ``deep_setup`` (Config from hyperparameters, env handle,
-agent), ``deep_step`` (one vector step: actor, buffer, learner), ``deep_driver`` (the jitted
-driver), ``host`` (the Gymnasium loop), ``deep_eval`` (greedy evaluation), ``deep_run``
+The pieces, each in its own module: ``deep.setup`` (Config from hyperparameters, env handle,
+agent), ``deep.step`` (one vector step: actor, buffer, learner), ``deep.driver`` (the jitted
+driver), ``host`` (the Gymnasium loop), ``deep.evaluation`` (greedy evaluation), ``deep.run``
 (:class:`DeepRun` and the checkpoint format), ``compile`` (jit and its options). The names other
 code imports from here stay here: ``DeepTrainer``, ``train_deep``, ``load_deep``, ``DeepRun``,
 ``resolve_env``, ``evaluate_deep``, ``make_config``, ``make_jax_driver``, ``COMPILER_OPTIONS``.
@@ -29,15 +29,13 @@ from qlearn.agents.deep.common import config_dict
 from qlearn.backend import prepare_for_deep, seed_devices
 from qlearn.errors import QLearnError
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
-from qlearn.train.compile import COMPILER_OPTIONS, jit, jit_once
+from qlearn.train.compile import COMPILER_OPTIONS, jit, jit_once, program_key, run_time_values
 from qlearn.train.contract import episode_metrics
-from qlearn.train.deep_driver import PendingInit, cached_jax_driver, derive_keys, make_jax_driver
-from qlearn.train.deep_eval import evaluate_deep, make_greedy_evaluator
-from qlearn.train.deep_run import DEEP_FORMAT, DeepRun, run_from_checkpoint
-from qlearn.train.deep_setup import (
-    EnvHandle, agent_builder, build_agent, make_config, program_key, resolve_env, run_time_values,
-)
-from qlearn.train.host import HostDriver
+from qlearn.train.deep.driver import PendingInit, cached_jax_driver, derive_keys, make_jax_driver
+from qlearn.train.deep.evaluation import evaluate_deep, make_greedy_evaluator
+from qlearn.train.deep.run import DEEP_FORMAT, DeepRun, run_from_checkpoint
+from qlearn.train.deep.setup import EnvHandle, agent_builder, build_agent, make_config, resolve_env
+from qlearn.train.deep.host import HostDriver
 from qlearn.train.trainer import TrainerBase
 
 DEFAULT_CHUNK_STEPS = 10_000
@@ -97,7 +95,7 @@ class DeepTrainer(TrainerBase):
         self._pending_init: PendingInit | None = None  # a cold start's init program while it compiles
         init_keys, self.run_keys = derive_keys(self.seed, self.seeds)
         # the run-time hyperparameters (learning rate, γ, ε...) are inputs of the programs, one
-        # value per seed (deep_setup): a run that changes only them compiles nothing
+        # value per seed (deep.setup): a run that changes only them compiles nothing
         self.values = {k: jnp.asarray(v) for k, v in run_time_values(self.config, self.seeds).items()}
         if self.env.kind == "jax":
             # one seed compiles without the seed axis (≈ 20 % faster here); its numbers differ

@@ -1,6 +1,6 @@
 """The tabular trainer: every tabular learner, any TabularMDP, many seeds in one program.
 
-The compiled chunk is ``qlearn.train.tabular_engine``; this module drives it (budgets, chunks,
+The compiled chunk is ``qlearn.train.tabular.engine``; this module drives it (budgets, chunks,
 episode bookkeeping, results, checkpoints). One compiled program runs a chunk of env steps for
 all seeds. Inside it the seeds run one after
 another (``lax.map``), each as a ``while_loop`` over scalar state: on a CPU, XLA compiles the
@@ -37,8 +37,8 @@ from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, unflatten_tree
 from qlearn.train.contract import episode_metrics, upgrade_metrics
 from qlearn.train.trainer import TrainerBase, check_callback
-from qlearn.train.tabular_records import arrays_from_version_1, episode_arrays, padded_transitions
-from qlearn.train.tabular_engine import STATE_FIELDS, ChunkStatic, EngineState, compiled_chunk, seed_streams
+from qlearn.train.tabular.records import arrays_from_version_1, episode_arrays, padded_transitions
+from qlearn.train.tabular.engine import STATE_FIELDS, ChunkStatic, EngineState, compiled_chunk, seed_streams
 
 DEFAULT_CHUNK = 10_000  # steps per seed and chunk, at least
 CHUNK_SEED_STEPS = 1 << 20  # ... and about this many steps of all seeds together: a chunk costs
@@ -73,7 +73,7 @@ class TabularTrainer(TrainerBase):
     """Train a tabular learner chunk by chunk (see the module docstring).
 
     ``run_chunk()`` advances every seed by one chunk of env steps; ``done`` says whether the
-    budget is spent; ``result()`` builds the :class:`~qlearn.train.run.Run`;
+    budget is spent; ``result()`` builds the :class:`~qlearn.train.tabular.run.Run`;
     ``checkpoint(dir)`` / ``TabularTrainer.restore(dir)`` save and resume exactly.
     Without a budget it runs 1,000 episodes.
     """
@@ -337,7 +337,7 @@ class TabularTrainer(TrainerBase):
         return out
 
     def result(self):
-        from qlearn.train.run import Run
+        from qlearn.train.tabular.run import Run
 
         returns, lengths, counts = self.episode_arrays()
         return Run(

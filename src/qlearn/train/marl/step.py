@@ -1,5 +1,5 @@
 """One learner step of the ``marl`` family, shared by its jitted driver (``marl``) and its host
-loop (``marl_host``), which import it and not each other."""
+loop (``marl.host``), which import it and not each other."""
 
 from __future__ import annotations
 

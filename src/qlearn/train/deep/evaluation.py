@@ -16,10 +16,10 @@ import numpy as np
 
 from qlearn.agents.deep.protocol import DeepAgent
 from qlearn.errors import QLearnError, check_range
-from qlearn.train.compile import cached, jit, options_key
+from qlearn.train.compile import cached, jit, options_key, program_key
 from qlearn.train.contract import EVAL_SEED_OFFSET
-from qlearn.train.deep_setup import make_config, program_key, resolve_env
-from qlearn.train.host import make_vector
+from qlearn.train.deep.setup import make_config, resolve_env
+from qlearn.train.deep.host import make_vector
 
 MAX_EVAL_STEPS = 100_000  # a Gymnasium episode longer than this is cut
 _EVALUATORS: dict = {}

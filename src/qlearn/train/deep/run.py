@@ -3,7 +3,7 @@
 A ``DeepRun`` holds every seed's network params (what the agent's ``greedy_action`` acts with),
 the training episodes and the per-chunk metrics; it predicts, evaluates and saves. Its
 checkpoint (``"kind": "deep"``, ``"content": "run"``) keeps the params and the episodes; the
-trainer's (``"content": "trainer"``, ``qlearn.train.deep``) keeps the whole training state.
+trainer's (``"content": "trainer"``, ``qlearn.train.deep.trainer``) keeps the whole training state.
 
 Deep checkpoint formats (``meta["deep_format"]``): 2 (this one) stores the env spec as
 ``env_spec`` and the trainer's agent state as (actor, learner, replay); 1 (before the
@@ -26,9 +26,9 @@ from qlearn.agents.deep.protocol import DeepAgent
 from qlearn.envs.spec import Discrete, EnvSpec
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, save_checkpoint, unflatten_tree
-from qlearn.train.compile import cached, jit, options_key
-from qlearn.train.deep_eval import evaluate_deep
-from qlearn.train.deep_setup import build_agent, make_config, program_key, resolve_env
+from qlearn.train.compile import cached, jit, options_key, program_key
+from qlearn.train.deep.evaluation import evaluate_deep
+from qlearn.train.deep.setup import build_agent, make_config, resolve_env
 from qlearn.train.run import RunBase, undiscounted_only
 
 DEEP_FORMAT = 2

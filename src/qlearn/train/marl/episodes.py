@@ -28,7 +28,7 @@ import numpy as np
 from qlearn.agents.marl.learner import AgentMemory, EpisodeBatch, LearnerState, MarlLearner, Problem
 from qlearn.errors import QLearnError
 from qlearn.replay import uniform
-from qlearn.train.marl_step import train_step
+from qlearn.train.marl.step import train_step
 
 MONTE_CARLO_EPISODES = 1000
 
@@ -47,7 +47,7 @@ class EpisodeCarry(NamedTuple):
 
 def episode_limit(config: Any, env: Any) -> int:
     """T, the length of the replayed episodes, for a JaxMARL env (its ``max_steps + 1``) or a
-    game (its time limit or longest possible episode, ``coop.longest_episode``; on a game with
+    game (its time limit or longest possible episode, ``qlearn.envs.coop.longest_episode``; on a game with
     neither, ``episode_limit``, which the jitted env then cuts its episodes at)."""
     name = getattr(env, "name", type(env).__name__)
     if getattr(env, "jax_marl", False):

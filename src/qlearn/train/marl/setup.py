@@ -1,4 +1,4 @@
-"""What a ``marl`` run is built from (as ``deep_setup`` for the deep family): the backend layout,
+"""What a ``marl`` run is built from (as ``deep.setup`` for the deep family): the backend layout,
 the env (a built-in cooperative game, a MarkovGame, ``pettingzoo:MODULE``, ``jaxmarl:NAME``), the
 env check the CLI makes before it writes a file, the Config and the learner."""
 
@@ -29,7 +29,7 @@ def resolve_marl_env(env: Any) -> Any:
 
         return JaxMarlEnv(env[len("jaxmarl:"):])
     if isinstance(env, str) and env.startswith("pettingzoo:"):
-        from qlearn.train.marl_host import PettingZooEnv
+        from qlearn.envs.pettingzoo_adapter import PettingZooEnv
 
         return PettingZooEnv.from_name(env)
     if isinstance(env, str):
@@ -37,7 +37,7 @@ def resolve_marl_env(env: Any) -> Any:
 
         env = make(env)
     if hasattr(env, "possible_agents") and hasattr(env, "step") and not hasattr(env, "to_game"):
-        from qlearn.train.marl_host import PettingZooEnv
+        from qlearn.envs.pettingzoo_adapter import PettingZooEnv
 
         return PettingZooEnv.from_env(env)
     return env
@@ -50,14 +50,14 @@ def check_marl_env(algo: str, config: Any, env: Any) -> None:
     if getattr(env, "host", False):
         env.check(algo)
         if recurrent:
-            from qlearn.train.marl_host import host_episode_limit
+            from qlearn.train.marl.host import host_episode_limit
 
             host_episode_limit(config, env)
         return
     if not getattr(env, "jax_marl", False):  # a JaxMARL env checked itself when it was built
         env = check_cooperative(algo, env)
     if recurrent:
-        from qlearn.train.marl_episodes import episode_limit
+        from qlearn.train.marl.episodes import episode_limit
 
         episode_limit(config, env)  # one sentence where no episode length bounds the replay
 

@@ -1,4 +1,4 @@
-"""One vector step of a deep agent, as both drivers run it (``deep_driver`` and ``host``).
+"""One vector step of a deep agent, as both drivers run it (``deep.driver`` and ``host``).
 
 The agent's actor and learner and the replay buffer are composed here and nowhere else
 (``qlearn.agents.deep.protocol``): :func:`act` asks the actor for actions with the learner's

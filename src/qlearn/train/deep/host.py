@@ -8,7 +8,7 @@ the first observation of the next episode and puts the true final observation in
 bootstrap) apart from ``truncated`` (a time limit: bootstrap from the final observation).
 
 One jitted call per vector step first lets the agent observe the transition just made (its
-actor's items into the replay buffer, a training round when it is time: ``deep_step.observe``,
+actor's items into the replay buffer, a training round when it is time: ``deep.step.observe``,
 as in the jitted driver), then picks the next actions, for every seed at once (``vmap``).
 
 Resume. A Gymnasium env cannot be saved in general (no pickle in qlearn's checkpoints), so the
@@ -34,7 +34,7 @@ import numpy as np
 from qlearn.agents.deep.protocol import DeepAgent, Transition
 from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError
-from qlearn.train import deep_step
+from qlearn.train.deep import step as deep_step
 from qlearn.train.compile import cached, jit, jit_once, options_key
 
 
@@ -92,7 +92,7 @@ _PROGRAMS: dict = {}
 
 def host_programs(agent: DeepAgent, build: Any, key: Any) -> HostPrograms:
     """The host loop's programs for a run: ``build(values)`` makes the agent inside them from each
-    seed's run-time hyperparameters (``deep_setup.agent_builder``), ``agent`` initialises the
+    seed's run-time hyperparameters (``deep.setup.agent_builder``), ``agent`` initialises the
     states; cached by ``key`` (the trainer's: the config but its run-time fields, the env spec,
     the run's length), so a second run that differs only in such values compiles nothing."""
 

@@ -1,4 +1,5 @@
-"""The marl family's host loop: IQL, VDN and QMIX on PettingZoo parallel envs.
+"""The marl family's host loop: IQL, VDN and QMIX on PettingZoo parallel envs (seen through
+``qlearn.envs.pettingzoo_adapter.PettingZooEnv``).
 
 ``qlearn.train("pettingzoo:MODULE", algo="qmix", ...)`` imports ``MODULE`` and builds one env per
 seed with its ``parallel_env()`` (e.g. ``"pettingzoo:mpe2.simple_spread_v4"``, which needs the
@@ -23,7 +24,7 @@ What the loop assumes and does:
 - an episode ends when every agent is terminated or truncated; it bootstraps unless every
   live agent was terminated.
 Recurrent agents (``agent="rnn"``): the device side also holds the agents' GRU memory and the
-episode in progress, and finished episodes go into a ring of episodes (``marl_episodes``' layout);
+episode in progress, and finished episodes go into a ring of episodes (``marl.episodes``' layout);
 T is the env's bound on its episodes (a game export's, or ``max_cycles`` as MPE's has), else
 ``episode_limit``, at which the loop cuts the env's episodes (they bootstrap).
 Resume: a PettingZoo env cannot be saved in general (no pickle in qlearn's checkpoints), so, as
@@ -38,7 +39,6 @@ the replayed state with a warning.
 
 from __future__ import annotations
 
-import copy
 import warnings
 from typing import Any, NamedTuple
 
@@ -46,112 +46,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from qlearn.agents.marl.learner import Batch, Problem
+from qlearn.agents.marl.learner import Batch
 from qlearn.errors import QLearnError
 from qlearn.io.checkpoint import unflatten_tree
 from qlearn.replay import uniform
+from qlearn.envs.pettingzoo_adapter import PettingZooEnv
 from qlearn.train.compile import cached
 
 _PROGRAMS: dict = {}  # program key -> HostPrograms
-
-def _space_size(space) -> int:
-    from gymnasium import spaces
-
-    if isinstance(space, spaces.Discrete):
-        return int(space.n)
-    if isinstance(space, spaces.Box):
-        return int(np.prod(space.shape))
-    raise QLearnError(f"marl algorithms need Box or Discrete observations, got {space}.")
-
-
-def _flat(space, x) -> np.ndarray:
-    from gymnasium import spaces
-
-    if isinstance(space, spaces.Discrete):
-        out = np.zeros(int(space.n), np.float32)
-        out[int(x) - int(space.start)] = 1.0
-        return out
-    return np.asarray(x, np.float32).reshape(-1)
-
-
-class PettingZooEnv:
-    """A PettingZoo ``ParallelEnv`` (a factory of them, one per seed) as the host loop sees it."""
-
-    host = True
-
-    def __init__(self, env: Any, name: str | None = None, factory=None):
-        self.proto = env
-        self.factory = factory or (lambda: copy.deepcopy(env))
-        self.spec_name = name
-        self.name = name or getattr(env, "metadata", {}).get("name", type(env).__name__)
-        self.agents = list(env.possible_agents)
-
-    @classmethod
-    def from_name(cls, name: str) -> PettingZooEnv:
-        from qlearn.envs.games.pettingzoo import parallel_env_factory
-
-        make = parallel_env_factory(name)
-        return cls(make(), name, factory=make)
-
-    @classmethod
-    def from_env(cls, env: Any) -> PettingZooEnv:
-        """A ParallelEnv object; one made by ``qlearn.make("pettingzoo:...")`` keeps its name (so a
-        checkpoint of its run restores by name) and is rebuilt by name per seed, others are copied."""
-        from qlearn.envs.games.pettingzoo import NAME_ATTRIBUTE
-
-        name = getattr(env, NAME_ATTRIBUTE, None)
-        return cls.from_name(name) if isinstance(name, str) else cls(env)
-
-    def check(self, algo: str) -> None:
-        from gymnasium import spaces
-
-        if len(self.agents) < 2:
-            raise QLearnError(f"{algo} needs at least 2 agents; '{self.name}' has {len(self.agents)}.")
-        acts = [self.proto.action_space(a) for a in self.agents]
-        if not all(isinstance(s, spaces.Discrete) for s in acts) or len({int(s.n) for s in acts}) != 1:
-            raise QLearnError(f"{algo} needs every agent to have the same Discrete action space; '{self.name}' has "
-                              f"{', '.join(str(s) for s in acts)}.")
-        sizes = {_space_size(self.proto.observation_space(a)) for a in self.agents}
-        if len(sizes) != 1:
-            raise QLearnError(f"{algo} needs every agent's observation to have the same size; '{self.name}' has "
-                              f"sizes {sorted(sizes)}.")
-
-    def problem(self) -> Problem:
-        env = self.factory()
-        env.reset(seed=0)
-        n = len(self.agents)
-        d = _space_size(self.proto.observation_space(self.agents[0]))
-        state = self._state(env, np.zeros((n, d), np.float32))
-        return Problem(n, int(self.proto.action_space(self.agents[0]).n), d, int(state.size))
-
-    def observations(self, obs: dict) -> np.ndarray:
-        d = _space_size(self.proto.observation_space(self.agents[0]))
-        out = np.zeros((len(self.agents), d), np.float32)
-        for i, a in enumerate(self.agents):
-            if a in obs:
-                out[i] = _flat(self.proto.observation_space(a), obs[a])
-        return out
-
-    @staticmethod
-    def _state(env, obs: np.ndarray) -> np.ndarray:
-        try:
-            return np.asarray(env.state(), np.float32).reshape(-1)
-        except (NotImplementedError, AttributeError):
-            return obs.reshape(-1)
-
-
-    def episode_bound(self) -> int | None:
-        """The most steps an episode lasts, where the env says: a game export's time limit or
-        longest episode (``coop.longest_episode``), else the env's ``max_cycles`` (MPE's)."""
-        from qlearn.envs.coop import longest_episode
-
-        game = getattr(self.proto, "game", None)
-        if game is not None:
-            bound, limit = longest_episode(game), getattr(self.proto, "limit", None)
-            return limit if bound is None else bound if limit is None else min(bound, limit)
-        cycles = getattr(getattr(self.proto, "unwrapped", self.proto), "max_cycles", None)
-        return int(cycles) if isinstance(cycles, int) and cycles > 0 else None
-
 
 def host_episode_limit(config: Any, env: PettingZooEnv) -> int:
     """T for recurrent agents on the host loop: the env's bound, else ``episode_limit`` (at which
@@ -173,7 +75,7 @@ class AgentCarry(NamedTuple):
 
 
 class RecurrentAgentCarry(NamedTuple):
-    """The device side of recurrent agents on the host loop (``marl_episodes``' layout)."""
+    """The device side of recurrent agents on the host loop (``marl.episodes``' layout)."""
 
     learner: Any
     buffer: Any  # a ring of episodes
@@ -201,7 +103,7 @@ def host_programs(learner, build, episode_len: int | None = None) -> HostProgram
     from one seed's run-time hyperparameters (``learner``: the same learner with the run's own
     values, for what does not depend on them: the sizes and the buffer). Recurrent agents replay
     episodes of ``episode_len`` steps."""
-    from qlearn.train.marl_step import example_item, train_step
+    from qlearn.train.marl.step import example_item, train_step
 
     if learner.recurrent:
         return recurrent_host_programs(learner, build, episode_len)
@@ -225,8 +127,8 @@ def recurrent_host_programs(learner, build, T: int) -> HostPrograms:
     """As :func:`host_programs` for ``agent="rnn"``: ``act`` also returns the agents' memory after
     the step, and ``learn`` takes the step's done flags (it records the step into the episode in
     progress, stores a finished episode, trains, and starts the next episode's memory)."""
-    from qlearn.train.marl_episodes import empty_episode, record_step
-    from qlearn.train.marl_step import train_step
+    from qlearn.train.marl.episodes import empty_episode, record_step
+    from qlearn.train.marl.step import train_step
 
     empty = empty_episode(learner.problem, T)
 

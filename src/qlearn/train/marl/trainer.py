@@ -4,7 +4,7 @@ On a built-in JAX cooperative task (``qlearn.envs.coop``: any common-payoff Mark
 ``"two-step"``, ``"coop-corridor"``, ``"climbing"``) a chunk of training — ε-greedy acting,
 env steps with autoreset, the replay ring, gradient steps, target copies — is one ``lax.scan``,
 and ``jax.vmap`` over seeds puts every seed into that one compiled program. PettingZoo parallel
-envs (``"pettingzoo:MODULE"``) run through the host loop (``marl_host``), with the same learner
+envs (``"pettingzoo:MODULE"``) run through the host loop (``marl.host``), with the same learner
 functions jitted.
 
 Randomness: seed ``i`` of ``seeds`` uses key ``i`` of ``split(PRNGKey(seed), seeds)``; chunk ``c``
@@ -30,16 +30,15 @@ from qlearn.envs.coop import CoopJaxEnv, CoopState
 from qlearn.errors import QLearnError, QLearnWarning
 from qlearn.io.checkpoint import flatten_tree, load_checkpoint, save_checkpoint, unflatten_tree
 from qlearn.replay import uniform
-from qlearn.train.compile import cached, jit, options_key
+from qlearn.train.compile import cached, jit, options_key, program_key, run_time_values, with_values
 from qlearn.train.contract import episode_metrics
-from qlearn.train.deep_setup import program_key, run_time_values, with_values
-from qlearn.train.marl_run import (
+from qlearn.train.marl.run import (
     MarlRun, config_dict, env_from_meta, game_arrays, greedy_returns, run_from_checkpoint,
 )
-from qlearn.train.marl_setup import (
+from qlearn.train.marl.setup import (
     MARL_FORMAT, check_marl_env, learner_for, make_config, prepare_for_marl, resolve_marl_env,
 )
-from qlearn.train.marl_step import example_item, train_step
+from qlearn.train.marl.step import example_item, train_step
 from qlearn.train.trainer import TrainerBase
 
 DEFAULT_CHUNK_STEPS = 2_000
@@ -64,11 +63,11 @@ def make_jax_driver(learner: MarlLearner, env: CoopJaxEnv, seed_axis: str = "vma
     makes the learner inside the program from one seed's run-time hyperparameters (``values``:
     learning rate, γ, the ε schedule; ``MarlConfig.run_time``), so that runs differing only in
     them share the program; ``learner`` (the concrete one) initialises the carry. Recurrent
-    agents replay episodes of ``episode_len`` steps (``marl_episodes``)."""
+    agents replay episodes of ``episode_len`` steps (``marl.episodes``)."""
     problem, c = learner.problem, learner.config
     build = build or (lambda values: learner)
     if learner.recurrent:
-        from qlearn.train.marl_episodes import make_episode_driver
+        from qlearn.train.marl.episodes import make_episode_driver
 
         init_one, scan_one = make_episode_driver(learner, env, episode_len, build)
         return _vmapped(init_one, scan_one, seed_axis)
@@ -209,7 +208,7 @@ class MarlTrainer(TrainerBase):
         self._warned_divergence = False  # value_bound_warning: once per trainer
         init_keys, self.run_keys = derive_keys(self.seed, self.seeds)
         # the run-time hyperparameters are inputs of the programs, one value per seed, so a run
-        # that changes only them compiles nothing (as the deep family: deep_setup)
+        # that changes only them compiles nothing (as the deep family: deep.setup)
         self.values = {k: jnp.asarray(v) for k, v in run_time_values(self.config, self.seeds).items()}
         config, total = self.config, self.total_steps
 
@@ -219,9 +218,9 @@ class MarlTrainer(TrainerBase):
         self.episode_len, self._greedy = None, None
         if getattr(self.env, "host", False):
             self.game = None
-            self.problem = self.env.problem()
+            self.problem = Problem(*self.env.sizes())
             self.learner = learner_for(algo, self.config, self.problem, self.total_steps)
-            from qlearn.train.marl_host import MarlHostDriver, host_episode_limit
+            from qlearn.train.marl.host import MarlHostDriver, host_episode_limit
 
             if self.config.agent == "rnn":
                 self.episode_len = host_episode_limit(self.config, self.env)
@@ -238,9 +237,9 @@ class MarlTrainer(TrainerBase):
                 self.game = self.env.to_game()
                 self.jax_env = CoopJaxEnv(self.game, algo, time_limit=self.config.episode_limit or None)
                 env_key = game_digest(self.game)
-            # recurrent agents replay whole episodes of episode_len steps (marl_episodes)
+            # recurrent agents replay whole episodes of episode_len steps (marl.episodes)
             if self.config.agent == "rnn":
-                from qlearn.train.marl_episodes import episode_limit
+                from qlearn.train.marl.episodes import episode_limit
 
                 self.episode_len = episode_limit(self.config, self.game if self.game is not None else self.env)
             self.problem = Problem(self.jax_env.n_agents, self.jax_env.num_actions, self.jax_env.obs_dim,
@@ -310,11 +309,11 @@ class MarlTrainer(TrainerBase):
 
     def _greedy_returns(self, params) -> np.ndarray:
         """Undiscounted: by policy evaluation for mlp agents, by playing the greedy policy for
-        rnn agents (``marl_episodes.greedy_evaluator``, compiled once per trainer)."""
+        rnn agents (``marl.episodes.greedy_evaluator``, compiled once per trainer)."""
         if self.episode_len is None:
             return greedy_returns(self.learner, self.jax_env, self.game, params, 1.0)
         if self._greedy is None:
-            from qlearn.train.marl_episodes import greedy_evaluator
+            from qlearn.train.marl.episodes import greedy_evaluator
 
             self._greedy = greedy_evaluator(self.learner, self.jax_env, self.game, 1.0, self.episode_len)
         return self._greedy(params)

@@ -1,10 +1,10 @@
 """The jitted driver: a whole chunk of deep training on a JAX env is one compiled program.
 
 For a JAX env (a gymnax name such as ``"CartPole-v1"``, a MinAtar game, ``"chain-jax"``) a chunk
-— acting, env steps, storing, learning, target updates, one ``deep_step`` per vector step — is
+— acting, env steps, storing, learning, target updates, one ``deep.step`` per vector step — is
 one ``lax.scan``, and one compiled program trains every seed: the seeds split over the CPU
 devices (``shard_map``) and run one after another inside each (``lax.map``). The agent is built
-inside the program from each seed's run-time hyperparameters (``deep_setup.agent_builder``: the
+inside the program from each seed's run-time hyperparameters (``deep.setup.agent_builder``: the
 learning rate, γ, τ, ε...), which are inputs of the program, one value per seed. Programs are
 cached by (algo, config but its run-time fields, env name, run length, layout, compiler
 options), so a repeated run, a restore, a run with another learning rate or ε, or a sweep over
@@ -26,9 +26,9 @@ import numpy as np
 
 from qlearn.agents.deep.protocol import DeepAgent
 from qlearn.backend import seed_devices
-from qlearn.train import deep_step
-from qlearn.train.compile import cached, jit, jit_once, options_key
-from qlearn.train.deep_setup import agent_builder, build_agent, program_key
+from qlearn.train.deep import step as deep_step
+from qlearn.train.compile import cached, jit, jit_once, options_key, program_key
+from qlearn.train.deep.setup import agent_builder, build_agent
 
 
 class DriverCarry(NamedTuple):

@@ -2,7 +2,7 @@
 
 One program runs a chunk of env steps for all seeds. Inside it the seeds run one after another
 (``lax.map``), each as a ``while_loop`` over scalar state, and are spread over one XLA CPU
-device per core with ``shard_map`` (``qlearn.train.tabular`` says why). Each seed draws from
+device per core with ``shard_map`` (``qlearn.train.tabular.trainer`` says why). Each seed draws from
 its own xoshiro128** stream carried in the state.
 
 Per step and seed: act with the learner's policy (one uniform), sample the transition (one
@@ -10,7 +10,7 @@ uniform, skipped for deterministic MDPs), the reward (one word for a discrete re
 two for Gaussian noise), draw the learner's extra uniforms, update the learner,
 and on termination or truncation reset from the start distribution (one uniform, skipped for a
 single start state). Terminated transitions do not bootstrap; truncated ones do. In a game
-(``qlearn.train.games``) the action is the joint action and the reward a vector, one per agent;
+(``qlearn.train.games.trainer``) the action is the joint action and the reward a vector, one per agent;
 the engine carries and sums it the same way.
 
 The program takes the learner's hyperparameters (one set per seed, so the configs of a sweep

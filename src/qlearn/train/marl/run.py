@@ -11,12 +11,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from qlearn.agents.marl.learner import MarlLearner, Problem
-from qlearn.envs.coop import CoopJaxEnv, joint_optimum, joint_policy_value
+from qlearn.envs.coop import CoopJaxEnv
+from qlearn.planning.coop import joint_optimum, joint_policy_value
 from qlearn.errors import QLearnError, check_range
 from qlearn.io.checkpoint import flatten_tree, save_checkpoint, unflatten_tree
 from qlearn.train.run import RunBase, undiscounted_only
 
-from qlearn.train.marl_setup import MARL_FORMAT, learner_for, make_config, resolve_marl_env
+from qlearn.train.marl.setup import MARL_FORMAT, learner_for, make_config, resolve_marl_env
 
 
 def config_dict(config: Any) -> dict:
@@ -187,7 +188,7 @@ class MarlRun(RunBase):
             return greedy_returns(self.learner, self.jax_env, self.game, self.params, gamma)
         key = ("greedy", float(gamma))
         if key not in self._cache:
-            from qlearn.train.marl_episodes import episode_limit, greedy_evaluator
+            from qlearn.train.marl.episodes import episode_limit, greedy_evaluator
 
             T = episode_limit(make_config(self.algo, self.config), self.game)
             self._cache[key] = greedy_evaluator(self.learner, self.jax_env, self.game, gamma, T)
@@ -199,7 +200,7 @@ class MarlRun(RunBase):
         self._finite()
         if not self.recurrent:
             return "exact: policy evaluation of the greedy joint policy of the state"
-        from qlearn.train.marl_episodes import greedy_return_method
+        from qlearn.train.marl.episodes import greedy_return_method
 
         return greedy_return_method(self.game)
 
@@ -224,7 +225,7 @@ class MarlRun(RunBase):
         undiscounted_only(self.algo, gamma)
         if self.game is not None or self.env.startswith("jaxmarl:"):
             return evaluate_jax(self, episodes, seed)
-        from qlearn.train.marl_host import evaluate_host
+        from qlearn.train.marl.host import evaluate_host
 
         env = self._host_env or resolve_marl_env(self.env)
         return evaluate_host(self, env, episodes, seed)

@@ -6,24 +6,15 @@ which driver runs it (``"jax"``: the jitted driver; ``"gymnasium"``: the host lo
 rebuilds it, and its :class:`~qlearn.envs.spec.EnvSpec`. ``build_agent`` asks the registry for
 the algorithm's agent on that spec (the agent refuses action spaces it cannot act in).
 
-Run-time hyperparameters. A Config may list in its ``run_time`` class attribute the float
-fields its agent reads only as JAX values (DQN: the learning rate, γ, τ and the ε schedule's
-numbers) — never in a Python ``if``, never as a shape. The drivers build the agent *inside* the
-compiled program (:func:`agent_builder`) from a copy of the config whose run-time fields are the
-program's inputs, one float32 per seed (:func:`run_time_values`), and key their program caches
-by the rest (:func:`program_key`). So a second run that changes only those fields compiles
-nothing, and the seeds of one program may each have their own values (a sweep's configs).
+Run-time hyperparameters (a Config's ``run_time`` fields): ``qlearn.train.compile``.
 """
 
 from __future__ import annotations
 
 import ast
-import copy
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
-
-import numpy as np
 
 from qlearn.agents.deep import DEEP
 from qlearn.agents.deep.protocol import DeepAgent
@@ -32,7 +23,8 @@ from qlearn.agents.registry import make_config as registry_make_config
 from qlearn.envs import jax_envs
 from qlearn.envs.spec import EnvSpec
 from qlearn.errors import QLearnError
-from qlearn.train.host import make_single
+from qlearn.train.compile import with_values
+from qlearn.train.deep.host import make_single
 
 
 # RL Zoo / SB3 keys that change what is learned in a way qlearn does not reproduce: one sentence each
@@ -118,32 +110,6 @@ def _parse_policy_kwargs(value: Any) -> dict[str, Any]:
 
 def build_agent(algo: str, config: Any, spec: EnvSpec, total_env_steps: int) -> DeepAgent:
     return get_algo(algo).learner(config, spec, total_env_steps)
-
-
-def run_time_fields(config: Any) -> tuple[str, ...]:
-    """The Config fields its agent reads as JAX values (see the module docstring)."""
-    return tuple(getattr(type(config), "run_time", ()))
-
-
-def program_key(algo: str, config: Any) -> tuple:
-    """What a deep program depends on: the algorithm and every Config field but the run-time ones."""
-    skip = set(run_time_fields(config))
-    return (algo, type(config).__name__, tuple((f.name, getattr(config, f.name)) for f in fields(config)
-                                              if f.name not in skip))
-
-
-def run_time_values(config: Any, seeds: int) -> dict[str, np.ndarray]:
-    """The run-time fields of ``config`` as the program's inputs: one float32 per seed."""
-    return {name: np.full((seeds,), getattr(config, name), np.float32) for name in run_time_fields(config)}
-
-
-def with_values(config: Any, values: dict[str, Any]) -> Any:
-    """A copy of ``config`` whose run-time fields are ``values`` (JAX scalars inside a program).
-    Not validated again: each value was validated as the field of the Config it came from."""
-    out = copy.copy(config)
-    for name, value in values.items():
-        object.__setattr__(out, name, value)
-    return out
 
 
 def agent_builder(algo: str, config: Any, spec: EnvSpec, total_env_steps: int) -> Callable[[dict], DeepAgent]:
