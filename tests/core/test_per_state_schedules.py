@@ -62,9 +62,9 @@ def test_action_frequencies_follow_epsilon_of_n():
 
 def test_poly_epsilon_validation():
     with pytest.raises(QLearnError, match="omega"):
-        ql.train("gridworld", "q-learning", steps=10, epsilon="poly:1.5")
+        ql.train("gridworld", "q-learning", steps=10, epsilon="poly:1.5", seeds=1)
     with pytest.raises(QLearnError, match="per-visit"):
-        ql.train("matching-pennies", "minimax-q", steps=10, epsilon="poly:0.5")
+        ql.train("matching-pennies", "minimax-q", steps=10, epsilon="poly:0.5", seeds=1)
 
 
 def test_options_learners_count_every_step_they_act():

@@ -206,7 +206,7 @@ def test_a_bad_objective_is_one_sentence():
     from qlearn.errors import QLearnError
 
     with pytest.raises(QLearnError, match="objective"):
-        ql.train("chicken", algo="ce-q", steps=10, objective="monarchist")
+        ql.train("chicken", algo="ce-q", steps=10, objective="monarchist", seeds=1)
 
 
 def test_eta_simplex_stops_not_optimal_on_an_unbounded_lp():

@@ -74,4 +74,4 @@ def _zero_sum_arrays(seed=0, S=4, A=2, B=3):
 def test_bad_input_one_sentence():
     three = MarkovGame(np.ones((1, 2, 2, 2, 1)), np.zeros((3, 1, 2, 2, 2)), terminal=np.ones(1, bool))
     with pytest.raises(QLearnError, match="needs a 2-agent game; 'game' has 3 agents"):
-        ql.train(three, algo="friend-q", steps=10)
+        ql.train(three, algo="friend-q", steps=10, seeds=1)

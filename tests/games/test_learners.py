@@ -123,15 +123,15 @@ def test_episode_returns_are_per_agent_and_zero_sum():
 
 def test_bad_input_one_sentence():
     with pytest.raises(QLearnError, match="needs a two-player zero-sum game; 'chicken' is not one"):
-        ql.train("chicken", algo="minimax-q", steps=10)
+        ql.train("chicken", algo="minimax-q", steps=10, seeds=1)
     with pytest.raises(QLearnError, match="multi-agent algorithms need a Markov game"):
-        ql.train("gridworld", algo="minimax-q", steps=10)
+        ql.train("gridworld", algo="minimax-q", steps=10, seeds=1)
     with pytest.raises(QLearnError, match="finite environment"):
-        ql.train("littman-soccer", algo="q-learning", steps=10)
+        ql.train("littman-soccer", algo="q-learning", steps=10, seeds=1)
     with pytest.raises(QLearnError, match="Unknown opponent 'randm'"):
-        ql.train("chicken", algo="iql", steps=10, opponent="randm")
+        ql.train("chicken", algo="iql", steps=10, opponent="randm", seeds=1)
     with pytest.raises(QLearnError, match=r"gamma must be a number in \[0.0, 1.0\)"):
-        ql.train("chicken", algo="iql", steps=10, gamma=1.0)
+        ql.train("chicken", algo="iql", steps=10, gamma=1.0, seeds=1)
 
 
 def test_iql_with_a_per_visit_step_size_counts_its_visits():

@@ -246,7 +246,7 @@ def test_bad_observations_are_one_sentence():
             return env.to_mdp()
 
     with pytest.raises(QLearnError, match="env.observations must be 12 non-negative integers"):
-        ql.train(Bad(), algo="h-q", episodes=10)
+        ql.train(Bad(), algo="h-q", episodes=10, seeds=1)
 
 
 def test_the_issues_literal_h_dqn_call_on_the_chain_runs_its_tabular_twin():

@@ -38,7 +38,7 @@ def test_hand_computed_updates():
     """Three greedy steps (right, right, stay) from 0 with α = 0.5, γ = 0.9, every value −1 at first."""
     mdp, h = chain()
     run = ql.train(mdp, "maxq-q", hierarchy=h, steps=3, alpha=0.5, gamma=0.9, epsilon=0.0, q_init=-1.0,
-                   record_transitions=True)
+                   record_transitions=True, seeds=1)
     np.testing.assert_array_equal(run.transitions["action"][0], [0, 0, 1])
     learner = run.trainer.learner
     names = learner.h.names
@@ -157,10 +157,10 @@ def test_bad_hierarchies_are_one_sentence():
     with pytest.raises(QLearnError, match=r"abstraction must be \(4,\)"):
         Hierarchy([Task("root", children=("p",), abstraction=np.zeros(3, int)), Task("p", action=0)], "root", S, A)
     with pytest.raises(QLearnError, match="Unknown hierarchy 'taxy'"):
-        ql.train("taxi", "maxq-q", hierarchy="taxy", steps=10)
+        ql.train("taxi", "maxq-q", hierarchy="taxy", steps=10, seeds=1)
     with pytest.raises(QLearnError, match="needs the Taxi env"):
-        ql.train("gridworld", "maxq-q", steps=10)
+        ql.train("gridworld", "maxq-q", steps=10, seeds=1)
     with pytest.raises(QLearnError, match=r"epsilon poly:0.5 \(per-state-visit\) is not available to maxq-q"):
-        ql.train("taxi", "maxq-q", epsilon="poly:0.5", steps=10)
+        ql.train("taxi", "maxq-q", epsilon="poly:0.5", steps=10, seeds=1)
     with pytest.raises(QLearnError, match="'ucb' is not available to maxq-q"):
-        ql.train("taxi", "maxq-q", exploration="ucb", steps=10)
+        ql.train("taxi", "maxq-q", exploration="ucb", steps=10, seeds=1)

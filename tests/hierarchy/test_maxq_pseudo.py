@@ -59,7 +59,7 @@ def test_hand_computed_updates_keep_the_pseudo_reward_out_of_c():
     and finish."""
     mdp, h = corridor(10.0, start=1)
     run = ql.train(mdp, "maxq-q", hierarchy=h, steps=4, alpha=0.5, gamma=GAMMA, epsilon=0.0, q_init=0.0,
-                   record_transitions=True, seed=2)  # seed 2 breaks the first tie to the left
+                   record_transitions=True, seed=2, seeds=1)  # seed 2 breaks the first tie to the left
     np.testing.assert_array_equal(run.transitions["action"][0], [LEFT, FINISH, LEFT, FINISH])
     names = run.trainer.learner.h.names
     leave, root, left, finish = (names.index(n) for n in ("leave", "root", "left", "finish"))

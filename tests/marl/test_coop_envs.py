@@ -77,4 +77,4 @@ def test_time_limit_truncates():
 ])
 def test_bad_envs_are_one_sentence(env, words):
     with pytest.raises(QLearnError, match=words):
-        ql.train(env, algo="qmix", steps=10)
+        ql.train(env, algo="qmix", steps=10, seeds=1)

@@ -46,7 +46,7 @@ def test_train_save_load_evaluate(tmp_path):
 
 def test_unknown_jaxmarl_env():
     with pytest.raises(QLearnError, match="JaxMARL has no env 'nope'"):
-        ql.train("jaxmarl:nope", algo="vdn", steps=10)
+        ql.train("jaxmarl:nope", algo="vdn", steps=10, seeds=1)
 
 
 @pytest.mark.slow

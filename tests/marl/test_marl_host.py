@@ -96,12 +96,12 @@ def test_third_party_env_mpe2_simple_spread_resumes_bit_identical(tmp_path):
 
 def test_host_bad_envs():
     with pytest.raises(QLearnError, match="cannot import PettingZoo module 'no_such_module'"):
-        ql.train("pettingzoo:no_such_module", algo="qmix", steps=10)
+        ql.train("pettingzoo:no_such_module", algo="qmix", steps=10, seeds=1)
     with pytest.raises(QLearnError, match="pays its agents differently"):
-        ql.train(ql.make("chicken"), algo="qmix", steps=10)
+        ql.train(ql.make("chicken"), algo="qmix", steps=10, seeds=1)
     one = ql.make("gridworld")
     with pytest.raises(QLearnError, match="single-agent env"):
-        ql.train(one, algo="vdn", steps=10)
+        ql.train(one, algo="vdn", steps=10, seeds=1)
 
 
 @pytest.mark.heavy
@@ -178,8 +178,8 @@ def test_host_loop_rnn_needs_a_bound_on_the_episodes():
 
     loop = MarkovGame(np.ones((1, 2, 2, 1)), np.ones((2, 1, 2, 2)), name="loop").as_pettingzoo()
     with pytest.raises(QLearnError, match="states no bound on their length .* set episode_limit"):
-        ql.train(loop, algo="vdn", steps=10, agent="rnn")
-    run = ql.train(loop, algo="vdn", steps=30, agent="rnn", episode_limit=3, batch_size=2, learning_starts=5)
+        ql.train(loop, algo="vdn", steps=10, agent="rnn", seeds=1)
+    run = ql.train(loop, algo="vdn", steps=30, agent="rnn", episode_limit=3, batch_size=2, learning_starts=5, seeds=1)
     np.testing.assert_array_equal(run.episode_lengths[0], [3] * 10)  # cut at episode_limit by the loop
     with pytest.raises(QLearnError, match="leave episode_limit at 0"):
-        ql.train("pettingzoo:two-step", algo="vdn", steps=10, agent="rnn", episode_limit=4)
+        ql.train("pettingzoo:two-step", algo="vdn", steps=10, agent="rnn", episode_limit=4, seeds=1)

@@ -248,9 +248,9 @@ def test_run_methods_of_a_state_policy_refuse_recurrent_agents(rnn_run, tmp_path
 def test_episode_limit_cuts_a_game_without_a_bound():
     loop = MarkovGame(np.ones((1, 2, 2, 1)), np.ones((2, 1, 2, 2)), name="loop")
     with pytest.raises(QLearnError, match="no time limit and no bound on its episodes; set episode_limit"):
-        ql.train(loop, algo="vdn", steps=10, agent="rnn")
+        ql.train(loop, algo="vdn", steps=10, agent="rnn", seeds=1)
     run = ql.train(loop, algo="vdn", steps=40, agent="rnn", episode_limit=5, learning_starts=10, batch_size=2,
-                   chunk_steps=40)
+                   chunk_steps=40, seeds=1)
     np.testing.assert_array_equal(run.episode_lengths[0], [5] * 8)
     np.testing.assert_array_equal(run.greedy_return(), [5.0])
 

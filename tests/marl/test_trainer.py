@@ -102,13 +102,13 @@ def test_replayed_items_stop_bootstrapping_at_the_end_of_an_episode():
 
 def test_bad_hyperparameters_are_one_sentence():
     with pytest.raises(QLearnError, match="mixing_embed_dim"):
-        ql.train("two-step", algo="qmix", steps=10, mixing_embed_dim=0)
+        ql.train("two-step", algo="qmix", steps=10, mixing_embed_dim=0, seeds=1)
     with pytest.raises(QLearnError, match="Unknown hyperparameter of vdn 'mixing_embed_dim'"):
-        ql.train("two-step", algo="vdn", steps=10, mixing_embed_dim=8)
+        ql.train("two-step", algo="vdn", steps=10, mixing_embed_dim=8, seeds=1)
     with pytest.raises(QLearnError, match="takes a steps budget"):
-        ql.train("two-step", algo="qmix", episodes=10)
+        ql.train("two-step", algo="qmix", episodes=10, seeds=1)
     with pytest.raises(QLearnError, match="exploration_final_eps must be a number in"):
-        ql.train("two-step", algo="idqn", steps=10, exploration_final_eps=1.5)
+        ql.train("two-step", algo="idqn", steps=10, exploration_final_eps=1.5, seeds=1)
 
 
 def test_run_time_values_share_the_program_and_give_the_run_own_compile_gives(finished):

@@ -175,7 +175,7 @@ def test_softmax_over_options_acts_in_the_engine():
 
 def test_hallway_options_on_a_world_without_rooms_is_one_sentence():
     with pytest.raises(QLearnError, match="hallway options need a rooms world"):
-        ql.train("gridworld", algo="smdp-q", options="hallway", episodes=5)
+        ql.train("gridworld", algo="smdp-q", options="hallway", episodes=5, seeds=1)
 
 
 def test_options_only_runs_never_take_a_primitive_decision():

@@ -59,3 +59,42 @@ HEAVY = {"dqn", "pqn", "h-dqn", "naf", "ddpg", "td3", "idqn", "vdn", "qmix"}
 def test_the_run_contract(algo, tmp_path):
     env, kwargs = CASES[algo]
     check_run_contract(ql.train(env, algo=algo, seeds=2, seed=1, **kwargs), algo, tmp_path)
+
+
+# -- one seeds default: the family's, in ql.train, ql.sweep, the CLI and the trainers ----------
+
+@pytest.mark.parametrize("algo", ["q-learning", "minimax-q", "vdn", "dqn"])
+def test_seeds_left_out_is_the_familys_default_in_the_api_the_trainer_and_sweeps(algo):
+    from qlearn.agents.registry import get_algo
+
+    family = get_algo(algo).family
+    env, kwargs = CASES[algo]
+    kwargs = {**kwargs, "episodes": 2} if "episodes" in kwargs else {**kwargs, "steps": 60}
+    assert ql.train(env, algo=algo, **kwargs).seeds == family.default_seeds
+    assert family.trainer_cls()(env, algo, **kwargs).seeds == family.default_seeds
+    if family.sweep_batching is not None:
+        grid = {"alpha": [0.1]} if family.name in ("tabular", "games") else {"learning_rate": [1e-3]}
+        assert ql.sweep(env, algo, grid=grid, **kwargs).seeds == family.default_seeds
+
+
+def test_the_default_seeds_leave_each_seeds_numbers_as_they_were():
+    """A tabular run's seed k is the same run whatever the number of seeds, so the 16-seed default
+    changed no number of a seed, only how many seeds there are."""
+    import numpy as np
+
+    many, one = ql.train("gridworld", episodes=50, seed=4), ql.train("gridworld", episodes=50, seed=4, seeds=1)
+    assert many.seeds == 16 and one.seeds == 1
+    np.testing.assert_array_equal(many.q[:1], one.q)
+    np.testing.assert_array_equal(many.episode_returns[0, :one.num_episodes[0]], one.episode_returns[0, :one.num_episodes[0]])
+    assert not np.array_equal(many.q[0], many.q[1])  # different seeds, different runs
+
+
+def test_every_familys_trainer_names_its_family():
+    """A trainer's ``kind`` is what its checkpoints record and what ``default_seeds`` asks the
+    registry for: it must be its family's name."""
+    from qlearn.agents.registry import list_families
+
+    for family in list_families():
+        trainer = family.trainer_cls()
+        assert trainer.kind == family.name, (trainer, family.name)
+        assert trainer.default_seeds() == family.default_seeds

@@ -31,7 +31,7 @@ def bandit(rewards, time_limit=1):
 def test_first_update_inside_the_engine_is_the_hand_computed_one():
     # q_init 0.5, α 0.1, γ 0.9: whatever action is taken first from state 0 (reward 0, not
     # terminal), Q(0, a) = 0.5 + 0.1 * (0 + 0.9 * 0.5 - 0.5) = 0.495
-    run = ql.train(chain(), steps=1, alpha=0.1, gamma=0.9, q_init=0.5, record_transitions=True)
+    run = ql.train(chain(), steps=1, alpha=0.1, gamma=0.9, q_init=0.5, record_transitions=True, seeds=1)
     a = int(run.transitions["action"][0, 0])
     assert run.transitions["obs"][0, 0] == 0 and run.transitions["next_obs"][0, 0] == a
     expected = np.full((3, 2), 0.5)
@@ -43,7 +43,7 @@ def test_engine_transitions_replay_to_the_same_table():
     """Re-apply every recorded transition with the textbook update in NumPy: same Q."""
     mdp = chain(4)
     for algo in ["q-learning", "sarsa", "expected-sarsa"]:
-        trainer = TabularTrainer(mdp, algo, steps=300, alpha=0.3, gamma=0.8, epsilon=0.4, record_transitions=True)
+        trainer = TabularTrainer(mdp, algo, steps=300, alpha=0.3, gamma=0.8, epsilon=0.4, record_transitions=True, seeds=1)
         run = trainer.run()
         tr = {k: v[0] for k, v in run.transitions.items()}
         # Sarsa's last update used the action it will take next: kept in the trainer state.
@@ -78,7 +78,7 @@ def test_episode_bookkeeping_and_episode_budget():
 def test_epsilon_greedy_action_frequencies_in_the_engine():
     # Bandit: action 0 pays 1, others 0. With γ = 0 the greedy action is 0 once tried, so
     # P(a = 0) = 1 - ε + ε/3 = 0.8 and P(a) = 0.1 for the others (ε = 0.3).
-    run = ql.train(bandit([1.0, 0.0, 0.0]), steps=40_000, epsilon=0.3, gamma=0.0, record_transitions=True)
+    run = ql.train(bandit([1.0, 0.0, 0.0]), steps=40_000, epsilon=0.3, gamma=0.0, record_transitions=True, seeds=1)
     actions = run.transitions["action"][0, 100:]
     freq = np.bincount(actions, minlength=3) / len(actions)
     tol = 5 * np.sqrt(0.16 / len(actions))  # 5 standard errors
@@ -89,12 +89,12 @@ def test_softmax_and_ucb_in_the_engine():
     # Softmax with Q fixed near (1, 0) by α→ tiny changes: frequencies ∝ exp(Q/τ).
     mdp = bandit([1.0, 0.0])
     run = ql.train(mdp, steps=20_000, exploration="softmax", temperature=0.5, gamma=0.0, alpha=1.0,
-                   record_transitions=True)
+                   record_transitions=True, seeds=1)
     a = run.transitions["action"][0, 10:]
     p0 = np.exp(2.0) / (np.exp(2.0) + 1.0)
     assert abs(np.mean(a == 0) - p0) < 5 * np.sqrt(p0 * (1 - p0) / len(a))
     # UCB: tries every action once before repeating any
-    run = ql.train(bandit([0.0, 0.0, 0.0, 1.0]), steps=4, exploration="ucb", gamma=0.0, record_transitions=True)
+    run = ql.train(bandit([0.0, 0.0, 0.0, 1.0]), steps=4, exploration="ucb", gamma=0.0, record_transitions=True, seeds=1)
     assert sorted(run.transitions["action"][0].tolist()) == [0, 1, 2, 3]
 
 
@@ -102,7 +102,7 @@ def test_action_mask_is_respected_by_every_rule():
     P = np.ones((1, 4, 1))
     mdp = ql.TabularMDP(P, np.array([[0.0, 5.0, 0.0, 9.0]]), time_limit=1, action_mask=[[True, True, True, False]])
     for rule in ["epsilon-greedy", "softmax", "ucb"]:
-        run = ql.train(mdp, steps=2000, exploration=rule, epsilon=0.5, record_transitions=True)
+        run = ql.train(mdp, steps=2000, exploration=rule, epsilon=0.5, record_transitions=True, seeds=1)
         assert not np.any(run.transitions["action"] == 3), rule
         assert run.greedy_policy()[0, 0] == 1
 
@@ -111,18 +111,18 @@ def test_truncation_bootstraps_termination_does_not():
     # One state, reward 1 per step, time limit 2, γ = 0.5: truncation bootstraps, so Q → 1/(1-γ) = 2.
     P = np.ones((1, 1, 1))
     looping = ql.TabularMDP(P, [[1.0]], time_limit=2)
-    run = ql.train(looping, steps=20_000, alpha="poly:0.8", gamma=0.5)
+    run = ql.train(looping, steps=20_000, alpha="poly:0.8", gamma=0.5, seeds=1)
     assert run.q[0, 0, 0] == pytest.approx(2.0, abs=1e-3)
     # The same reward on a terminating step: Q → 1 (no bootstrap).
     ending = ql.TabularMDP(P, [[1.0]], terminal=np.ones((1, 1, 1), bool))
-    run = ql.train(ending, steps=2_000, alpha="poly:0.8", gamma=0.5)
+    run = ql.train(ending, steps=2_000, alpha="poly:0.8", gamma=0.5, seeds=1)
     assert run.q[0, 0, 0] == pytest.approx(1.0, abs=1e-6)
 
 
 def test_gaussian_reward_noise_has_the_stated_mean_and_std():
     P = np.ones((1, 1, 1))
     mdp = ql.TabularMDP(P, [[-0.1]], time_limit=1, reward_std=[[2.0]])
-    run = ql.train(mdp, steps=50_000, record_transitions=True)
+    run = ql.train(mdp, steps=50_000, record_transitions=True, seeds=1)
     r = run.transitions["reward"][0]
     assert abs(r.mean() + 0.1) < 5 * 2.0 / np.sqrt(len(r))
     assert abs(r.std() - 2.0) < 0.05
@@ -182,7 +182,7 @@ def test_custom_mdp_round_trips_through_a_checkpoint(tmp_path):
 
 
 def test_double_q_reports_the_mean_of_its_tables():
-    t = TabularTrainer(chain(3), "double-q", steps=200, epsilon=0.5)
+    t = TabularTrainer(chain(3), "double-q", steps=200, epsilon=0.5, seeds=1)
     t.run()
     q1 = np.asarray(t.state.learner.tables["q"])[0]
     q2 = np.asarray(t.state.learner.tables["q2"])[0]
@@ -226,12 +226,12 @@ def test_bad_hyperparameters_get_one_sentence(kwargs, match):
 
 def test_unknown_algorithm_suggests_the_closest():
     with pytest.raises(QLearnError, match="Did you mean 'q-learning'"):
-        ql.train(chain(), algo="q-leaning")
+        ql.train(chain(), algo="q-leaning", seeds=1)
 
 
 def test_ucb_q_without_horizon_on_an_unlimited_env_is_refused():
     with pytest.raises(QLearnError, match="horizon"):
-        ql.train(chain(), algo="ucb-q", episodes=5)
+        ql.train(chain(), algo="ucb-q", episodes=5, seeds=1)
 
 
 def test_expected_sarsa_with_greedy_policy_matches_q_learning():
@@ -244,8 +244,8 @@ def test_expected_sarsa_with_greedy_policy_matches_q_learning():
 
 def test_episode_budget_on_a_continuing_task_is_refused():
     with pytest.raises(QLearnError, match="steps budget"):
-        ql.train("sutton-barto-3.5", episodes=10)
-    run = ql.train("sutton-barto-3.5", steps=1000)
+        ql.train("sutton-barto-3.5", episodes=10, seeds=1)
+    run = ql.train("sutton-barto-3.5", steps=1000, seeds=1)
     assert run.num_episodes[0] == 0 and run.episode_returns.shape == (1, 0)
 
 
@@ -259,10 +259,10 @@ def test_results_do_not_depend_on_the_chunk_size(budget):
 
 
 def test_huge_budgets_are_clamped_or_refused():
-    t = TabularTrainer(chain(), episodes=100_000)
+    t = TabularTrainer(chain(), episodes=100_000, seeds=1)
     assert t.max_steps == 2**31 - 1
     with pytest.raises(QLearnError, match="at most"):
-        TabularTrainer(chain(), steps=2**31)
+        TabularTrainer(chain(), steps=2**31, seeds=1)
 
 
 def test_a_second_run_with_the_same_shapes_compiles_nothing_and_uses_its_own_values():

@@ -249,3 +249,13 @@ def add_layout_flags(group, what: str = "your own grid world") -> None:
                        "is the hyperparameter grid)")
     group.add_argument("--start", default=None, metavar="ROW,COL", help="start cell of a grid world (default: 0,0)")
     group.add_argument("--walls", default=None, metavar="R,C;R,C", help="wall cells of a grid world")
+
+
+def family_defaults(what: str) -> str:
+    """The families' defaults for the help text, e.g. '16 tabular, 1 deep'."""
+    from qlearn.agents.registry import list_families
+
+    families = list_families()
+    if what == "seeds":
+        return ", ".join(f"{f.default_seeds} {f.name}" for f in families)
+    return ", ".join(f"{f.default_budget} {f.name}" for f in families if f.budgets[0] == what)

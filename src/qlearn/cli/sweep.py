@@ -17,7 +17,7 @@ import signal
 from pathlib import Path
 from typing import Any
 
-from qlearn.cli.flags import add_config_flags, config_fields, convert_value, hyperparameters_from_args
+from qlearn.cli.flags import add_config_flags, config_fields, convert_value, family_defaults, hyperparameters_from_args
 from qlearn.cli.output import EXIT_INTERRUPTED, Output, Parser, check_unknown, help_formatter
 from qlearn.errors import QLearnError, check_range, unknown_name
 
@@ -46,7 +46,8 @@ def _parser(algo: str | None) -> argparse.ArgumentParser:
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--steps", type=int, default=None, metavar="N", help="env steps per seed")
     budget.add_argument("--episodes", type=int, default=None, metavar="N", help="episodes per seed")
-    p.add_argument("--seeds", type=int, default=16, metavar="K", help="seeds per config (default: 16)")
+    p.add_argument("--seeds", type=int, default=None, metavar="K",
+                   help=f"seeds per config (default: the family's, as qlearn train: {family_defaults('seeds')})")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="base random seed (default: 0)")
     p.add_argument("--metric", default=None, choices=METRICS,
                    help="what the table ranks by (default: exact_value on finite MDPs, else final_return)")
@@ -163,6 +164,8 @@ def cmd_sweep(argv: list[str]) -> int:
         fixed = hyperparameters_from_args(args, entry.config_cls)
         entry.config_cls(**{**fixed, **{k: v[0] for k, v in grid.items() if not _is_distribution(v[0])}})
         env_name = args.env or entry.family.default_env
+        if args.seeds is None:
+            args.seeds = entry.family.default_seeds
         if args.env_arg:
             from qlearn.cli.flags import _parse_env_args
             import qlearn as ql

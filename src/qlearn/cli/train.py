@@ -26,6 +26,7 @@ from qlearn.cli.flags import (
     add_layout_flags,
     build_env,
     config_to_dict,
+    family_defaults,
     flag_name,
     hyperparameters_from_args,
     is_finite,
@@ -37,16 +38,6 @@ from qlearn.cli.results import finish_run
 from qlearn.errors import QLearnError
 
 DEFAULT_ALGO = "q-learning"
-
-
-def _family_defaults(what: str) -> str:
-    """The families' defaults for the help text, e.g. '16 tabular, 1 deep'."""
-    from qlearn.agents.registry import list_families
-
-    families = list_families()
-    if what == "seeds":
-        return ", ".join(f"{f.default_seeds} {f.name}" for f in families)
-    return ", ".join(f"{f.default_budget} {f.name}" for f in families if f.budgets[0] == what)
 
 
 def _train_parser(algo: str | None) -> argparse.ArgumentParser:
@@ -69,11 +60,11 @@ def _train_parser(algo: str | None) -> argparse.ArgumentParser:
     p.add_argument("--algo", default=DEFAULT_ALGO, help=f"algorithm (default: {DEFAULT_ALGO}; see qlearn list)")
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--steps", type=int, default=None, metavar="N",
-                        help=f"env steps per seed (default: {_family_defaults('steps')})")
+                        help=f"env steps per seed (default: {family_defaults('steps')})")
     budget.add_argument("--episodes", type=int, default=None, metavar="N",
-                        help=f"episodes per seed (default: {_family_defaults('episodes')})")
+                        help=f"episodes per seed (default: {family_defaults('episodes')})")
     p.add_argument("--seeds", type=int, default=None, metavar="K",
-                   help=f"independent runs trained at once (default: {_family_defaults('seeds')})")
+                   help=f"independent runs trained at once (default: {family_defaults('seeds')})")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="base random seed (default: 0)")
     p.add_argument("--out", default=None, metavar="DIR", help="run directory (default: runs/<env>-<algo>-<time>)")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the interrupted run in DIR")

@@ -90,10 +90,14 @@ class ApexRun(DeepRun):
 class ApexTrainer(TrainerBase):
     """Ape-X DQN over Ray; see the module docstring."""
 
-    def __init__(self, env: Any, algo: str = "apex-dqn", *, steps: int | None = None, seeds: int = 1, seed: int = 0,
+    kind = "distributed"  # the family's name, recorded in checkpoints
+
+    def __init__(self, env: Any, algo: str = "apex-dqn", *, steps: int | None = None, seeds: int | None = None, seed: int = 0,
                  callback: Callable[[Any, dict], Any] | None = None, chunk_steps: int | None = None,
                  **hyperparameters: Any) -> None:
         prepare_for_deep(1)
+        if seeds is None:
+            seeds = self.default_seeds()
         if seeds != 1:
             raise QLearnError(f"seeds must be 1 for apex-dqn (its actors are its parallelism; run it again for "
                               f"another seed), got {seeds!r}.")
@@ -353,7 +357,7 @@ class ApexTrainer(TrainerBase):
         arrays.update({"returns": np.asarray(self.returns, np.float32), "lengths": np.asarray(self.lengths, np.int64),
                        "run_key": np.asarray(self.run_key)})
         meta = {
-            "kind": "distributed", "content": "trainer", "apex_format": APEX_FORMAT, "algo": self.algo,
+            "kind": self.kind, "content": "trainer", "apex_format": APEX_FORMAT, "algo": self.algo,
             "config": config_dict(self.config), "env": self.env.name, "env_spec": self.env.spec.to_json(),
             "seeds": 1, "seed": self.seed, "steps": self.steps, "step": self.env_steps, "rounds": self.rounds,
             "replaced": self.replaced, "chunk_index": self.chunk_index, "chunk_steps": self.chunk_steps,

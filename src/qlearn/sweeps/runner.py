@@ -218,7 +218,7 @@ def sweep(
     search: int | None = None,
     steps: int | None = None,
     episodes: int | None = None,
-    seeds: int = 16,
+    seeds: int | None = None,
     seed: int = 0,
     metric: str | None = None,
     directory: Any = None,
@@ -230,7 +230,8 @@ def sweep(
     ray_options: dict[str, Any] | None = None,
     **fixed: Any,
 ) -> Sweep:
-    """Train every config of ``grid`` (or ``search`` random draws from it) for ``seeds`` seeds.
+    """Train every config of ``grid`` (or ``search`` random draws from it) for ``seeds`` seeds
+    (default: the family's, as in ``qlearn.train``: 16 tabular and games, 8 marl, 1 deep).
 
     ``grid`` maps hyperparameter names to lists of values (``{"alpha": [0.05, 0.1, "poly:0.8"]}``);
     with ``search=N`` a name may also map to ``"uniform:lo,hi"``, ``"loguniform:lo,hi"`` or
@@ -254,6 +255,8 @@ def sweep(
     entry = algo_for_env(algo, env)  # h-dqn on a finite env sweeps its tabular twin, h-q
     algo, family = entry.name, entry.family
     family.check_budget(algo, steps, episodes)
+    if seeds is None:
+        seeds = family.default_seeds  # as qlearn.train and the CLI
     if steps is None and episodes is None:
         if family.budgets[0] == "steps":
             steps = family.default_budget

@@ -18,7 +18,7 @@ def train(
     *,
     steps: int | None = None,
     episodes: int | None = None,
-    seeds: int = 1,
+    seeds: int | None = None,
     seed: int = 0,
     callback=None,
     **options: Any,
@@ -28,7 +28,8 @@ def train(
     ``env`` is a registered name (``"gridworld"``, ``"gymnasium:Taxi-v4"``, ``"CartPole-v1"``),
     an environment object or a :class:`~qlearn.TabularMDP`. Give one budget, ``steps`` or
     ``episodes`` (tabular default: 1,000 episodes; deep algorithms take steps). ``seeds``
-    independent runs train at once; ``seed`` makes the whole thing reproducible bit for bit.
+    independent runs train at once (default: the family's, as on the command line and in
+    ``qlearn.sweep``: 16 tabular and games, 8 marl, 1 deep and distributed; ``qlearn list``); ``seed`` makes the whole thing reproducible bit for bit.
     ``callback(trainer, metrics)`` runs on the host between jitted chunks; returning False stops
     early. Other keywords are the algorithm's hyperparameters (``qlearn train --algo A --help``
     lists them) and its family's options (``record_transitions=True`` for tabular learners).
@@ -36,6 +37,8 @@ def train(
     entry = algo_for_env(algo, env)  # h-dqn on a finite env runs as its tabular twin, h-q
     algo, family = entry.name, entry.family
     family.check_budget(algo, steps, episodes)
+    if seeds is None:
+        seeds = family.default_seeds
     family.prepare_backend(seeds if isinstance(seeds, int) else 1)
     budget = {k: v for k, v in (("steps", steps), ("episodes", episodes)) if v is not None}
     trainer = family.trainer_cls()(env, algo, seeds=seeds, seed=seed, **budget, **options)

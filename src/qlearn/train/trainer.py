@@ -1,11 +1,12 @@
 """The trainer protocol every family's trainer meets, and the part of it they share.
 
-A trainer is built as ``Trainer(env, algo, *, steps=None, episodes=None, seeds=1, seed=0,
+A trainer is built as ``Trainer(env, algo, *, steps=None, episodes=None, seeds=None, seed=0,
 callback=None, **options_and_hyperparameters)`` and has ``run_chunk() -> Metrics`` (one chunk,
 ``qlearn.train.contract.Metrics``), ``done``, ``step``, ``run(callback) -> Run``, ``train()``,
 ``result() -> Run``, ``checkpoint(dir)``, ``restore(dir, env=None, callback=None)`` (a classmethod)
 and ``load_run(dir, meta, arrays)`` (what ``qlearn.load`` calls); its checkpoints record
-``"kind": <family name>``. :class:`TrainerBase` holds what they share: the common arguments'
+``"kind": <family name>``; ``seeds=None`` is the family's ``default_seeds``, as in ``qlearn.train``,
+``qlearn.sweep`` and the CLI. :class:`TrainerBase` holds what they share: the common arguments'
 checks, ``run`` / ``train`` and the callback between chunks, and the per-seed episode lists of
 the trainers whose chunks report episodes seed by seed (deep, marl).
 """
@@ -35,6 +36,14 @@ class TrainerBase:
     callback: Callable[[Any, dict], Any] | None = None
     stopped = False  # a callback returned False
 
+    @classmethod
+    def default_seeds(cls) -> int:
+        """The family's default number of seeds (``Family.default_seeds``): one default for the
+        trainers, ``qlearn.train``, ``qlearn.sweep`` and the CLI."""
+        from qlearn.agents.registry import get_family
+
+        return get_family(cls.kind).default_seeds
+
     def _check_budget(self, what: str, steps: Any, seeds: Any, seed: Any, chunk_steps: Any, default_chunk: int,
                       callback: Any) -> None:
         """``steps`` (env steps per seed, required), ``seeds``, ``seed``, ``chunk_steps`` and
@@ -42,7 +51,7 @@ class TrainerBase:
         if steps is None:
             raise QLearnError(f"steps must be given for {what}, got None.")
         self.steps = int(check_range("steps", steps, 1, integer=True))
-        self.seeds = int(check_range("seeds", seeds, 1, integer=True))
+        self.seeds = int(check_range("seeds", self.default_seeds() if seeds is None else seeds, 1, integer=True))
         self.seed = int(check_range("seed", seed, 0, integer=True))
         self.chunk_steps = int(check_range("chunk_steps", default_chunk if chunk_steps is None else chunk_steps, 1,
                                            integer=True))

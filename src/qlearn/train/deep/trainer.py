@@ -58,18 +58,22 @@ class DeepTrainer(TrainerBase):
     ``DeepTrainer.restore(dir, env=None)``; ``result() -> DeepRun``; ``train()`` runs to the end.
     """
 
+    kind = "deep"  # the family's name, recorded in checkpoints
+
     def __init__(
         self,
         env: Any,
         algo: str = "dqn",
         *,
         steps: int | None = None,
-        seeds: int = 1,
+        seeds: int | None = None,
         seed: int = 0,
         callback: Callable[[Any, dict], Any] | None = None,
         chunk_steps: int | None = None,
         **hyperparameters: Any,
     ) -> None:
+        if seeds is None:
+            seeds = self.default_seeds()
         prepare_for_deep(seeds if isinstance(seeds, int) else 1)  # before anything starts the backend (qlearn.backend)
         if steps is None:
             steps = hyperparameters.pop("n_timesteps", None)
@@ -244,7 +248,7 @@ class DeepTrainer(TrainerBase):
     # -- checkpoints ---------------------------------------------------------------------------
     def _meta(self) -> dict:
         return {
-            "kind": "deep",
+            "kind": self.kind,
             "content": "trainer",
             "deep_format": DEEP_FORMAT,
             "algo": self.algo,
@@ -328,7 +332,7 @@ def train_deep(
     algo: str = "dqn",
     *,
     steps: int | None = None,
-    seeds: int = 1,
+    seeds: int | None = None,
     seed: int = 0,
     callback: Callable[[Any, dict], Any] | None = None,
     chunk_steps: int | None = None,

@@ -189,8 +189,10 @@ class MarlTrainer(TrainerBase):
 
     kind = "marl"
 
-    def __init__(self, env: Any, algo: str = "qmix", *, steps: int | None = None, seeds: int = 1, seed: int = 0,
+    def __init__(self, env: Any, algo: str = "qmix", *, steps: int | None = None, seeds: int | None = None, seed: int = 0,
                  callback: Callable | None = None, chunk_steps: int | None = None, **hyperparameters: Any) -> None:
+        if seeds is None:
+            seeds = self.default_seeds()
         prepare_for_marl(seeds if isinstance(seeds, int) else 1)
         self._check_budget("marl algorithms (env steps per seed)", steps, seeds, seed, chunk_steps, DEFAULT_CHUNK_STEPS, callback)
         self.algo = algo

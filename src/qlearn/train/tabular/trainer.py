@@ -85,13 +85,15 @@ class TabularTrainer(TrainerBase):
         *,
         steps: int | None = None,
         episodes: int | None = None,
-        seeds: int = 1,
+        seeds: int | None = None,
         seed: int = 0,
         record_transitions: bool = False,
         chunk_size: int | None = None,
         max_steps: int | None = None,
         **hyperparameters: Any,
     ):
+        if seeds is None:
+            seeds = self.default_seeds()
         prepare_for_tabular(seeds if isinstance(seeds, int) else 1)  # before anything starts the backend
         entry = get_algo(algo)
         if not (isinstance(entry.learner, type) and issubclass(entry.learner, TabularLearner)) or \
