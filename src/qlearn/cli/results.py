@@ -90,7 +90,7 @@ def draw_plots(directory: Path, run: Any, *, env: Any, env_name: str, algo: str,
 
 def _print_train_result(out: Output, run, env, env_name: str, algo: str, summary: dict, exact: dict | None,
                         extra_lines: list[str] = ()) -> None:
-    from qlearn.viz.text import render_policy, render_policy_table
+    from qlearn.viz.text import render_baselines, render_policy, render_policy_table
 
     seeds = summary["seeds"]
     eps = summary["episodes"]
@@ -105,7 +105,8 @@ def _print_train_result(out: Output, run, env, env_name: str, algo: str, summary
                                     arrows=getattr(env, "action_arrows", None)))
         elif len(policy) <= 200:
             out.print("Learned greedy policy (seed 0), state: action")
-            out.print(render_policy_table(policy, action_names=getattr(env, "action_names", None)))
+            out.print(render_policy_table(policy, action_names=getattr(env, "action_names", None),
+                                          state_names=getattr(env, "state_names", None)))
     if exact is not None:
         out.print("")
         v0 = exact["greedy_value"][0]
@@ -113,6 +114,11 @@ def _print_train_result(out: Output, run, env, env_name: str, algo: str, summary
                   f"   (γ = {exact['gamma']:g}, value iteration)")
         out.print(f"Greedy policy is optimal in {exact['seeds_optimal']} of {seeds} seeds"
                   f" (mean value {exact['greedy_value_mean']:.4f}).")
+        if exact.get("baselines"):
+            out.print("")
+            out.print(render_baselines(exact["baselines"], exact["optimal_value"],
+                                       learned={f"{algo} (mean over seeds)": exact["greedy_value_mean"]},
+                                       title="Beside the field's policies (exact values from the start):"))
     for line in extra_lines:
         out.print("")
         out.print(line)

@@ -9,6 +9,7 @@ import numpy as np
 
 from qlearn.cli.flags import DEFAULT_ENV, add_layout_flags, build_env, is_finite, layout_of
 from qlearn.cli.output import Output, simple_parser
+from qlearn.envs.applications.base import baseline_values
 from qlearn.errors import QLearnError
 from qlearn.planning.compare import first_step
 
@@ -16,7 +17,7 @@ from qlearn.planning.compare import first_step
 def cmd_solve(argv: list[str]) -> int:
     import qlearn as ql
     from qlearn.errors import check_range
-    from qlearn.viz.text import render_policy, render_policy_table, render_q_table, render_values
+    from qlearn.viz.text import render_baselines, render_policy, render_policy_table, render_q_table, render_values
 
     p = simple_parser("qlearn solve", "Solve a finite environment exactly (value iteration): V*, Q*, π*; "
                       "a game: its equilibria (matrix games) or minimax values (zero-sum Markov games).")
@@ -63,18 +64,26 @@ def cmd_solve(argv: list[str]) -> int:
         out.print(render_policy(layout, policy, title="An optimal policy π*:", arrows=getattr(env, "action_arrows", None)))
     elif mdp.num_states <= 200:
         out.print("An optimal policy π* (state: action):")
-        out.print(render_policy_table(first_step(policy), action_names=getattr(env, "action_names", None)))
+        out.print(render_policy_table(first_step(policy), action_names=getattr(env, "action_names", None),
+                                      state_names=getattr(env, "state_names", None)))
     else:
         out.print(f"(π* has {mdp.num_states} states; see --json.)")
-    if mdp.num_states <= 64:
+    baselines = baseline_values(env, args.gamma)
+    if baselines:
+        out.print("")
+        out.print(render_baselines(baselines, start_value, title="The field's policies, evaluated exactly from the start:"))
+    if mdp.num_states <= 64 and mdp.num_actions <= 12:
         out.print("")
         out.print(render_q_table(q, layout=layout, action_names=getattr(env, "action_names", None),
                                  title="Q* (optimal action values; * = best):"))
     else:
+        out.print("")
         out.print(f"(Q* has {mdp.num_states} x {mdp.num_actions} entries; see --json.)")
     result: dict[str, Any] = {"env": env_name, "gamma": args.gamma, "num_states": mdp.num_states,
                               "num_actions": mdp.num_actions, "optimal_value": start_value,
                               "v": v.tolist(), "q": q.tolist(), "policy": policy.tolist()}
+    if baselines:
+        result["baselines"] = baselines
     if args.plot and layout is not None:
         from qlearn.viz.plots import plot_q_values
 

@@ -159,3 +159,6 @@ register_games()
 from qlearn.envs.coop import register_coop  # noqa: E402  (the marl family's cooperative tasks)
 
 register_coop()
+from qlearn.envs.applications import register_applications  # noqa: E402  (issue 26's application envs)
+
+register_applications()

@@ -74,6 +74,17 @@ def _tables(mdp: TabularMDP):
     return r, C
 
 
+def _sparse_if_worth_it(C: np.ndarray):
+    """``C`` as a CSR matrix when it is large and mostly zeros (an application env's few
+    successors per state-action among hundreds of states), else as is: a sweep then costs the
+    non-zeros, not S·A·S."""
+    if C.size < 200_000 or np.count_nonzero(C) > 0.05 * C.size:
+        return C
+    from scipy.sparse import csr_matrix
+
+    return csr_matrix(C)
+
+
 def _fewest_steps_policy(mdp: TabularMDP, Q: np.ndarray, V: np.ndarray, C: np.ndarray) -> np.ndarray:
     """Among near-optimal actions, those with the fewest expected steps to termination.
 
@@ -127,12 +138,13 @@ def value_iteration(
     tol = check_range("tol", tol, 0.0, None, low_open=True)
     max_iterations = int(check_range("max_iterations", max_iterations, 1, None, integer=True))
     r, C = _tables(mdp)
+    Cv = _sparse_if_worth_it(C)  # what the sweeps multiply by: the same numbers, fewer operations
     V = np.zeros(mdp.num_states)
     history: list[float] = []
     converged = False
     it = 0
     for it in range(1, max_iterations + 1):
-        Q = _backup(mdp, r, C, V, gamma)
+        Q = _backup(mdp, r, Cv, V, gamma)
         Vn = Q.max(axis=1)
         if not np.all(np.isfinite(Vn)):
             raise QLearnError(f"value iteration on '{mdp.name}' diverged (values became infinite).")
@@ -153,7 +165,7 @@ def value_iteration(
             f"value iteration on '{mdp.name}' did not converge within max_iterations={max_iterations} "
             f"(last change {delta:.3g} > tol={tol:g}); raise max_iterations, lower gamma or set a horizon."
         )
-    Q = _backup(mdp, r, C, V, gamma)
+    Q = _backup(mdp, r, Cv, V, gamma)
     if gamma == 1.0:
         policy = _fewest_steps_policy(mdp, Q, V, C)
     else:

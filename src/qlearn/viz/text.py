@@ -124,13 +124,16 @@ def render_q_table(
     return "\n".join(lines)
 
 
-def render_policy_table(policy: np.ndarray, *, action_names: tuple[str, ...] | None = None) -> str:
-    """For MDPs without a grid: ``state -> action`` in a few columns."""
+def render_policy_table(policy: np.ndarray, *, action_names: tuple[str, ...] | None = None,
+                        state_names: tuple[str, ...] | None = None) -> str:
+    """For MDPs without a grid: ``state -> action`` in a few columns (states by ``state_names``
+    where the env names them, e.g. an inventory level)."""
     policy = np.asarray(policy)
     items = []
     for s, a in enumerate(policy.tolist()):
         name = action_names[a] if action_names and 0 <= a < len(action_names) else str(a)
-        items.append(f"{s:>3}: {name}")
+        label = state_names[s] if state_names and s < len(state_names) else str(s)
+        items.append(f"{label:>3}: {name}")
     per_line = 8
     return "\n".join("  ".join(items[i : i + per_line]) for i in range(0, len(items), per_line))
 
@@ -156,3 +159,17 @@ def _non_decision_states(num_states: int, layout: GridLayout | None) -> set[int]
             if str(layout.kind[r, c]) in ("#", "G", "H", "C"):
                 out.add(int(s))
     return out | (set(range(num_states)) - on_grid)
+
+
+def render_baselines(baselines: dict[str, float], optimal: float, *, learned: dict[str, float] | None = None,
+                     title: str = "") -> str:
+    """Policies' exact values beside the optimum: one row each, with the gap to the optimum as
+    a share of its size."""
+    rows = [(name, value) for name, value in baselines.items()] + list((learned or {}).items())
+    rows.append(("optimal (value iteration)", optimal))
+    width = max(len(name) for name, _ in rows)
+    lines = [title] if title else []
+    for name, value in rows:
+        gap = (optimal - value) / max(abs(optimal), 1e-12)
+        lines.append(f"  {name:<{width}}  {value:12.4f}" + ("" if name.startswith("optimal") else f"   {100 * gap:6.2f} % below the optimum"))
+    return "\n".join(lines)

@@ -117,14 +117,20 @@ class Run(RunBase):
 
     def exact_summary(self) -> dict[str, Any]:
         """Each seed's greedy policy evaluated exactly beside the optimum, at the run's discount
-        (``qlearn.planning.compare.exact_values``, with its value-iteration ``solution``)."""
+        (``qlearn.planning.compare.exact_values``, with its value-iteration ``solution``), and
+        beside the env's classical policies where it has them (``baselines``: name -> value)."""
         cached = self.__dict__.get("_exact_summary")
         if cached is None:
             from qlearn.planning.compare import exact_values
 
+            from qlearn.envs.applications.base import baseline_values
+
             gamma = self.discount()
             cached = self.__dict__["_exact_summary"] = exact_values(
                 self.mdp, np.asarray(self.greedy_policy()), gamma, values=self.evaluate(exact=True, gamma=gamma))
+            baselines = baseline_values(getattr(self.trainer, "env", None), gamma)
+            if baselines:  # an application env's classical policies, at the same discount
+                cached["baselines"] = baselines
         return cached
 
     def _summary_extra(self) -> tuple[dict[str, Any], list[str]]:

@@ -1,0 +1,193 @@
+"""The application envs (issue 26): each env's exact optimum beside its field's classical policies
+and the tabular learners, at a ladder of budgets, and each field's picture of the policies.
+
+    python benchmarks/applications.py [--envs inventory,load-balancing,...] [--seeds 8]
+                                      [--budgets 10000,100000,1000000] [--long 10000000]
+
+Every env at its defaults and its own discount (``env.gamma``). The learners: Q-learning, Double
+Q and Sarsa at their defaults (α 0.1, ε 0.1, q_init 0) at ``--budgets``, and Q-learning with the
+per-visit step size α = 1/n(s,a)^0.8 (``alpha="poly:0.8"``, ε 0.1) at ``--budgets`` and
+``--long``: a constant α leaves a noise floor that no budget removes, a decaying one converges.
+``--seeds`` seeds in one program, ``steps`` env steps per seed. The value of a run is each
+seed's greedy policy evaluated exactly from the start (``run.evaluate(exact=True)``); the gap is
+(V* − value)/|V*|. The runs at different budgets are separate runs from the same seed.
+
+Writes ``benchmarks/results/applications.json`` and ``applications.md`` (one table per env, with
+how long each run took) and ``docs/img/applications/<env>.png`` (the optimal policy, a baseline
+and the longest Q-learning run's seed 0, drawn the way the field draws them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import qlearn as ql
+from qlearn.envs.applications import APPLICATIONS, baseline_values
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+LEARNERS = {  # label: (algo, hyperparameters, takes the long budget)
+    "q-learning": ("q-learning", {}, False),
+    "double-q": ("double-q", {}, False),
+    "sarsa": ("sarsa", {}, False),
+    "q-learning, α 1/n^0.8": ("q-learning", {"alpha": "poly:0.8"}, True),
+}
+
+
+def study(name: str, learners: list[str], seeds: int, budgets: list[int], long: list[int]) -> dict:
+    env = ql.make(name)
+    t0 = time.perf_counter()
+    solution = ql.solve(env)
+    optimum = float(solution.value)
+    out = {"env": name, "gamma": env.gamma, "states": env.num_states, "actions": env.num_actions,
+           "optimum": optimum, "solve_seconds": time.perf_counter() - t0,
+           "baselines": baseline_values(env, env.gamma), "learners": {}}
+    for label in learners:
+        algo, hp, takes_long = LEARNERS[label]
+        rows = []
+        for steps in budgets + (long if takes_long else []):
+            t0 = time.perf_counter()
+            run = ql.train(env, algo, steps=steps, seeds=seeds, seed=0, **hp)
+            values = np.asarray(run.evaluate(exact=True), float)
+            gaps = 100.0 * (optimum - values) / max(abs(optimum), 1e-12)
+            rows.append({"steps": steps, "seconds": time.perf_counter() - t0, "value_mean": float(values.mean()),
+                         "value_std": float(values.std()), "gap_mean": float(gaps.mean()), "gap_max": float(gaps.max()),
+                         "within_1pct": int(np.sum(gaps <= 1.0))})
+            if takes_long and steps == max(budgets + long):
+                out["q_learning_policy"] = np.asarray(run.greedy_policy())[0].tolist()
+                out["q_learning_label"] = f"Q-learning, α 1/n^0.8 ({steps:,} steps, seed 0)"
+            print(f"  {name:<18} {label:<22} {steps:>10,} steps: gap {gaps.mean():7.2f} % (max {gaps.max():6.2f}), "
+                  f"{int(np.sum(gaps <= 1.0))}/{seeds} within 1 %  [{rows[-1]['seconds']:.1f} s]", flush=True)
+        out["learners"][label] = rows
+    out["policy"] = np.asarray(solution.policy).tolist()
+    return out
+
+
+def markdown(results: list[dict], seeds: int) -> str:
+    lines = ["# Applications: baselines, learners and the exact optimum", "",
+             "Written by `python benchmarks/applications.py`: each env at its defaults and its own discount; "
+             "Q-learning, Double Q and Sarsa at their defaults (α 0.1, ε 0.1), and Q-learning with the per-visit "
+             f"step size 1/n(s,a)^0.8; {seeds} seeds per run; values are exact values of the greedy policies "
+             "from the start, the gap (V* − value)/|V*|; seconds include compiling.", ""]
+    for r in results:
+        lines += [f"## {r['env']} ({r['states']} states, {r['actions']} actions, γ = {r['gamma']:g})", "",
+                  "| policy | budget (steps per seed) | value | gap to the optimum | seeds within 1 % | seconds |",
+                  "|---|---|---|---|---|---|",
+                  f"| optimal (value iteration) | — | {r['optimum']:.4f} | 0 | — | {r['solve_seconds']:.2f} |"]
+        for name, v in r["baselines"].items():
+            gap = 100 * (r["optimum"] - v) / max(abs(r["optimum"]), 1e-12)
+            lines.append(f"| {name} (baseline) | — | {v:.4f} | {gap:.2f} % | — | — |")
+        for algo, rows in r["learners"].items():
+            for row in rows:
+                lines.append(f"| {algo} | {row['steps']:,} | {row['value_mean']:.4f} ± {row['value_std']:.4f} | "
+                             f"{row['gap_mean']:.2f} % (max {row['gap_max']:.2f} %) | {row['within_1pct']}/{seeds} | "
+                             f"{row['seconds']:.1f} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def draw(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    name = result["env"]
+    env = ql.make(name)
+    optimal = np.asarray(result["policy"])
+    learned = np.asarray(result.get("q_learning_policy", optimal))
+    label = result.get("q_learning_label", "Q-learning")
+    base = env.baselines()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    if name == "inventory":
+        for policy, lab, style in ((optimal, "optimal", "-o"), (base["base-stock"], "base-stock S = 8", "--"),
+                                   (learned, label, ":s")):
+            ax.plot(env.levels, env.levels + np.asarray(policy), style, label=lab, ms=4)
+        ax.set(xlabel="stock level x", ylabel="level after ordering, x + a", title="inventory: order-up-to curve")
+    elif name == "load-balancing":
+        plt.close(fig)
+        fig, axes = plt.subplots(1, 2, figsize=(8, 4))
+        for ax_, policy, lab in ((axes[0], optimal, "optimal"), (axes[1], learned, label)):
+            grid = np.asarray(policy).reshape(env.buffer + 1, env.buffer + 1)
+            ax_.imshow(grid.T, origin="lower", cmap="coolwarm", vmin=0, vmax=1)
+            ax_.set(xlabel="jobs at server 1", ylabel="jobs at server 2", title=lab)
+        fig.suptitle("load-balancing: where the next job goes (blue: server 1, red: server 2)")
+    elif name == "intersection":
+        plt.close(fig)
+        fig, axes = plt.subplots(1, 2, figsize=(8, 4))
+        free = (env.phase == 0) & (env.clock == env.clock_max)  # approach 1 green, switching allowed
+        for ax_, policy, lab in ((axes[0], optimal, "optimal"), (axes[1], learned, label)):
+            grid = np.zeros((env.cap + 1, env.cap + 1))
+            grid[env.q1[free], env.q2[free]] = np.asarray(policy)[free]
+            ax_.imshow(grid.T, origin="lower", cmap="coolwarm", vmin=0, vmax=1)
+            ax_.set(xlabel="queue 1 (green)", ylabel="queue 2 (red)", title=lab)
+        fig.suptitle("intersection: keep (blue) or switch (red), approach 1 green, min green over")
+    elif name == "battery":
+        ax2 = ax.twinx()
+        ax2.plot(env.prices, color="0.6", lw=1, label="price")
+        ax2.set_ylabel("price (€/MWh)")
+        for policy, lab, style in ((optimal, "optimal", "-"), (base["threshold"], "threshold", "--"), (learned, label, ":")):
+            charge, path_ = 0, [0]
+            for hour in range(len(env.prices)):
+                a = int(np.asarray(policy)[hour * (env.capacity + 1) + charge])
+                charge += {0: 1, 1: 0, 2: -1}[a]
+                path_.append(charge)
+            ax.step(range(len(path_)), path_, style, where="post", label=lab)
+        ax.set(xlabel="hour", ylabel="state of charge", title="battery: charge over the day")
+    elif name == "american-put":
+        for policy, lab, style in ((optimal, "optimal", "-"), (learned, label, ":")):
+            ax.plot(np.arange(env.steps + 1) * env.maturity / env.steps, env.exercise_boundary(policy), style, label=lab)
+        ax.axhline(env.strike, color="0.6", lw=1, label="strike")
+        ax.set(xlabel="time (years)", ylabel="highest price at which to exercise", title="american-put: exercise boundary")
+    elif name == "optimal-execution":
+        for holdings, lab, style in ((env.holdings_of(optimal), "optimal (whole shares)", "-o"),
+                                     (env.almgren_chriss_holdings(), "Almgren-Chriss closed form", "--"),
+                                     (env.holdings_of(base["twap"]), "TWAP", ":"), (env.holdings_of(learned), label, "-s")):
+            ax.plot(holdings, style, label=lab, ms=4)
+        ax.set(xlabel="period", ylabel="shares held", title="optimal-execution: selling trajectory")
+    if name not in ("load-balancing", "intersection"):
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--envs", default=",".join(APPLICATIONS))
+    p.add_argument("--learners", default=";".join(LEARNERS), help="labels from LEARNERS, separated by ';'")
+    p.add_argument("--seeds", type=int, default=8)
+    p.add_argument("--budgets", default="10000,100000,1000000")
+    p.add_argument("--long", default="10000000", help="further budgets for the decaying-α Q-learning ('' for none)")
+    p.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
+    args = p.parse_args()
+    budgets = [int(b) for b in args.budgets.split(",")]
+    long = [int(b) for b in args.long.split(",") if b]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for name in args.envs.split(","):
+        t0 = time.perf_counter()
+        results.append(study(name, args.learners.split(";"), args.seeds, budgets, long))
+        results[-1]["seconds"] = time.perf_counter() - t0
+        draw(results[-1], ROOT / "docs" / "img" / "applications" / f"{name}.png")
+        print(f"{name}: {results[-1]['seconds']:.0f} s", flush=True)
+    path = out / "applications.json"
+    if path.exists():  # a run of some envs replaces theirs and keeps the others'
+        earlier = json.loads(path.read_text())
+        if (earlier.get("seeds"), earlier.get("budgets"), earlier.get("long")) == (args.seeds, budgets, long):
+            mine = {r["env"] for r in results}
+            kept = [r for r in earlier["results"] if r["env"] not in mine]
+            results = sorted(kept + results, key=lambda r: list(APPLICATIONS).index(r["env"]))
+    path.write_text(json.dumps({"seeds": args.seeds, "budgets": budgets, "long": long, "results": results}, indent=1))
+    (out / "applications.md").write_text(markdown(results, args.seeds))
+
+
+if __name__ == "__main__":
+    main()
