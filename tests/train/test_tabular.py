@@ -297,3 +297,14 @@ def test_predict_is_the_greedy_action_of_a_state():
         run.predict(7)
     with pytest.raises(QLearnError, match="seed_index"):
         run.predict(0, seed_index=2)
+
+
+def test_no_budget_on_a_task_that_never_ends_an_episode_is_a_million_steps():
+    """1,000 episodes by default, but on a continuing task (no terminal transition, no time
+    limit) an episodes budget could never end: the family's continuing budget, 1M steps, instead,
+    in the API as on the command line; an explicit episodes budget there stays an error."""
+    run = ql.train("riverswim", seeds=1)
+    assert run.steps == 1_000_000
+    assert ql.train("gridworld", seeds=1).num_episodes[0] == 1000
+    with pytest.raises(QLearnError, match="never ends an episode"):
+        ql.train("riverswim", episodes=10, seeds=1)

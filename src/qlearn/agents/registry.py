@@ -54,6 +54,8 @@ class Family:
     # CLI calls it before writing any file, so a bad name fails first); None: the finite envs' make
     check: str | None = None  # "module:function(algo, config, env)" raising QLearnError when the algo
     # cannot act in that resolved env (the CLI calls it before writing any file); None: no check
+    continuing_budget: int | None = None  # steps per seed by default on a finite env that never
+    # ends an episode (no terminal transition, no time limit), where an episodes budget cannot end
     sweep_batching: str | None = None  # how a sweep runs several configs of this family in one
     # program (qlearn.sweeps.runner): "tabular" (their seeds side by side in one tabular chunk),
     # "deep" (one deep program or host loop per group of equal shapes); None: one trainer each
@@ -76,7 +78,14 @@ class Family:
         if self.prepare is not None:
             _import(self.prepare)(seeds)
 
-    def default_budget_kwargs(self) -> dict[str, int]:
+    def default_budget_kwargs(self, env: Any = None) -> dict[str, int]:
+        """The budget when none is given: the family's default, or ``continuing_budget`` steps
+        when ``env`` is a finite env whose episodes never end (a continuing task such as
+        ``inventory`` or ``riverswim``)."""
+        mdp = env.to_mdp() if hasattr(env, "to_mdp") else env
+        if self.continuing_budget is not None and hasattr(mdp, "terminates"):
+            if mdp.time_limit is None and not mdp.terminates.any():
+                return {"steps": self.continuing_budget}
         return {self.budgets[0]: self.default_budget}
 
     def check_budget(self, algo: str, steps: Any, episodes: Any, prefix: str = "") -> None:

@@ -258,4 +258,8 @@ def family_defaults(what: str) -> str:
     families = list_families()
     if what == "seeds":
         return ", ".join(f"{f.default_seeds} {f.name}" for f in families)
-    return ", ".join(f"{f.default_budget} {f.name}" for f in families if f.budgets[0] == what)
+    parts = [f"{f.default_budget} {f.name}" for f in families if f.budgets[0] == what]
+    if what == "steps":  # a family whose episodes budget cannot end on a continuing task
+        parts += [f"{f.continuing_budget} {f.name} on an env that never ends an episode"
+                  for f in families if f.continuing_budget is not None]
+    return ", ".join(parts)

@@ -139,8 +139,7 @@ def _validate_budget(args: argparse.Namespace, entry: Any) -> tuple[int | None, 
     if args.episodes is not None:
         check_range("--episodes", args.episodes, 1, None, integer=True)
         return None, args.episodes
-    default = family.default_budget_kwargs()
-    return default.get("steps"), default.get("episodes")
+    return None, None  # the family's default, chosen once the env is known (default_budget_kwargs)
 
 
 def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
@@ -166,6 +165,9 @@ def _train_fresh(args: argparse.Namespace, entry: Any, out: Output) -> int:
     check_env = getattr(config, "check_env", None)
     if check_env is not None:  # a Config that depends on the env (the options learners') checks it first
         check_env(env)
+    if steps is None and episodes is None:  # 1,000 episodes, or steps on a task that never ends one
+        default = entry.family.default_budget_kwargs(env)
+        steps, episodes = default.get("steps"), default.get("episodes")
     rundir = RunDir.create(args.out if args.out else default_run_dir(env_name, entry.name))
     spec = getattr(env, "spec", None)
     rundir.write_config({

@@ -22,6 +22,7 @@ TABULAR = register_family(Family(
     description="tabular learners on finite MDPs, many seeds in one jitted program",
     budgets=("episodes", "steps"),
     default_budget=1000,
+    continuing_budget=1_000_000,
     default_seeds=16,
     default_env="gridworld",
     finite_env=True,

@@ -105,8 +105,9 @@ class TabularTrainer(TrainerBase):
         if "gamma" not in hyperparameters and getattr(self.env, "gamma", None) is not None:
             hyperparameters = {**hyperparameters, "gamma": self.env.gamma}  # the env's own discount
         self.config = make_config(algo, hyperparameters)
-        if steps is None and episodes is None:
-            episodes = 1000
+        if steps is None and episodes is None:  # 1,000 episodes, or 1M steps on a continuing task
+            budget = entry.family.default_budget_kwargs(self.mdp)
+            steps, episodes = budget.get("steps"), budget.get("episodes")
         if steps is not None and episodes is not None:
             raise QLearnError("give exactly one budget: steps=N or episodes=N.")
         self.steps_budget = _positive_int("steps", steps) if steps is not None else 0
