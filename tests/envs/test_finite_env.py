@@ -10,7 +10,7 @@ import pytest
 from qlearn.envs import FiniteEnv, FiniteState, GridWorld, MaximizationBias, RiverSwim, TabularMDP, list_envs, make
 from qlearn.errors import QLearnError
 
-BUILTINS = [e.name for e in list_envs() if e.kind == "finite"]
+BUILTINS = [e.name for e in list_envs() if e.kind == "finite" and e.available]
 
 
 def test_builtin_names():

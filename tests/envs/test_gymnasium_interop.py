@@ -127,7 +127,7 @@ def test_from_gymnasium_estimates_start_without_initial_state_distrib():
     np.testing.assert_allclose(env.to_mdp().initial, make("gridworld").to_mdp().initial)
 
 
-@pytest.mark.parametrize("entry", [e.name for e in list_envs() if e.kind == "finite"])
+@pytest.mark.parametrize("entry", [e.name for e in list_envs() if e.kind == "finite" and e.available])
 def test_every_builtin_passes_check_env(entry):
     env = make(entry)
     with warnings.catch_warnings():

@@ -20,13 +20,22 @@ class EnvEntry:
     factory: Callable[..., Any]
     description: str
     kind: str  # "finite" or "jax" (gymnax)
+    needs: str | None = None  # the module of an optional extra the env needs (icu-sepsis: "icu_sepsis")
+
+    @property
+    def available(self) -> bool:
+        """Whether what the env needs is installed (making it otherwise is one sentence)."""
+        import importlib.util
+
+        return self.needs is None or importlib.util.find_spec(self.needs) is not None
 
 
 _REGISTRY: dict[str, EnvEntry] = {}
 
 
-def register(name: str, factory: Callable[..., Any], description: str, kind: str = "finite") -> None:
-    _REGISTRY[name] = EnvEntry(name, factory, description, kind)
+def register(name: str, factory: Callable[..., Any], description: str, kind: str = "finite",
+             needs: str | None = None) -> None:
+    _REGISTRY[name] = EnvEntry(name, factory, description, kind, needs)
 
 
 def _load_builtins() -> None:
