@@ -29,12 +29,15 @@ def solve(env, gamma: float | None = None, **kwargs):
     """Exact Q*, V* and an optimal policy by value iteration (``qlearn.planning.solve``); with
     ``options=`` (and ``primitives=True``), the optimal option values by SMDP value iteration;
     for a two-player zero-sum Markov game, its minimax values and strategies by Shapley value
-    iteration (``qlearn.planning.games.shapley``). ``gamma``: the env's own discount where it
-    defines one, else 0.9 (``qlearn.planning.DEFAULT_GAMMA``)."""
+    iteration (``qlearn.planning.games.shapley``); for ``lqr``, the discounted Riccati solution
+    (``qlearn.planning.lqr.LQRSolution``). ``gamma``: the env's own discount where it defines
+    one, else 0.9 (``qlearn.planning.DEFAULT_GAMMA``)."""
     from qlearn.planning._common import discount_of
 
     if isinstance(env, str):
         env = make(env)
+    if not hasattr(env, "to_mdp") and hasattr(env, "exact_solution"):  # lqr: the Riccati solution
+        return env.exact_solution(gamma)
     gamma = discount_of(env, gamma)
     if hasattr(env, "to_game"):
         from qlearn.planning.games import shapley

@@ -37,11 +37,14 @@ def cmd_solve(argv: list[str]) -> int:
     env, env_name = build_env(args)
     from qlearn.planning import discount_of
 
-    args.gamma = discount_of(env, args.gamma)
+    if is_finite(env) or not hasattr(env, "exact_solution"):
+        args.gamma = discount_of(env, args.gamma)
     if hasattr(env, "to_game"):
         from qlearn.cli.solve_game import solve_game
 
         return solve_game(env, env_name, args.gamma, out)
+    if not is_finite(env) and hasattr(env, "exact_solution"):  # lqr: the Riccati solution
+        return _solve_lqr(env, env_name, args, out)
     if not is_finite(env):
         raise QLearnError(f"'{env_name}' is not a finite environment, so it has no exact solution here.")
     mdp = env.to_mdp()
@@ -130,4 +133,21 @@ def _solve_options(env: Any, env_name: str, args, out: Output) -> int:
         result["plot"] = str(path)
         out.print(f"\nPlot written to {path}")
     out.result(result)
+    return 0
+
+
+def _solve_lqr(env: Any, env_name: str, args, out: Output) -> int:
+    """The linear-quadratic regulator's Riccati solution (``qlearn.planning.lqr``)."""
+    sol = env.exact_solution(args.gamma)
+    out.print(f"{env_name}: linear dynamics, quadratic costs, γ = {sol.gamma:g}; the discounted Riccati solution")
+    out.print(f"Optimal value averaged over the start distribution: {sol.value:.6f}")
+    out.print("")
+    out.print("Optimal action u* = -K x, K =")
+    out.print(np.array2string(sol.K, precision=4, suppress_small=True))
+    out.print("V*(x) = -x'P x, P =")
+    out.print(np.array2string(sol.P, precision=4, suppress_small=True))
+    out.print("Q*(x, u) = V*(x) - (u - u*)' H (u - u*) / 2 with H (NAF's P) =")
+    out.print(np.array2string(sol.naf_p, precision=4, suppress_small=True))
+    out.result({"env": env_name, "gamma": sol.gamma, "optimal_value": sol.value, "K": sol.K.tolist(),
+                "P": sol.P.tolist(), "naf_p": sol.naf_p.tolist()})
     return 0

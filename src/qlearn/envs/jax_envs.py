@@ -1,7 +1,8 @@
 """JAX environments by name: gymnax's classic control (Pendulum-v1 and MountainCarContinuous-v0
 with Box actions) and MinAtar games, for the jitted driver,
 ``"chain-jax"``, a tiny chain with an exact Q* (``qlearn.envs.jax_chain``), ``"target-jax"``,
-a one-step continuous-action task with a known optimum (``qlearn.envs.jax_target``), and
+a one-step continuous-action task with a known optimum (``qlearn.envs.jax_target``), ``"lqr"``,
+the linear-quadratic regulator with its Riccati solution (``qlearn.envs.jax_lqr``), and
 ``"key-door-jax"``, a sparse-reward grid with landmark goals for ``h-dqn`` (``qlearn.envs.jax_keydoor``).
 
 ``qlearn.make("CartPole-v1")`` returns a :class:`JaxEnv` (built lazily: importing gymnax starts
@@ -32,6 +33,7 @@ JAX_ENV_NAMES = (
     "chain-jax",
     "target-jax",
     "key-door-jax",
+    "lqr",
 )
 
 
@@ -49,6 +51,8 @@ DESCRIPTIONS = {
     "chain-jax": "a 5-state JAX chain with one-hot observations and an exact Q* (to_mdp()); deep tests.",
     "key-door-jax": "a sparse-reward 9x9 JAX grid (50-step limit): fetch the key (bottom left), then the door (top right) pays 1, "
     "an exit next to the start 0.01; landmark goals for h-dqn, exact MDP (to_mdp()).",
+    "lqr": "a point mass reaching a target (the linear-quadratic regulator): dims double integrators, Box forces; "
+    "ql.solve gives the discounted Riccati solution; continuous-action agents.",
     "target-jax": "one-step JAX task: act a = x on a shown target x, Box actions in [-2, 2]^d (action_dim=d); "
     "Q* = -|a - x|^2/d; continuous-action tests.",
 }
@@ -83,6 +87,14 @@ class JaxEnv:
     @property
     def spec(self) -> dict[str, Any]:
         return {"name": self.name, "kwargs": dict(self.kwargs)}
+
+    def exact_solution(self, gamma: float | None = None) -> Any:
+        """The env's exact solution where it has one (``lqr``: the Riccati solution, at the env's
+        own discount unless ``gamma`` is given); what ``qlearn.solve`` returns for it."""
+        solve = getattr(self.env, "exact_solution", None)
+        if solve is None:
+            raise QLearnError(f"env '{self.name}' has no exact solution here (only finite envs and 'lqr' do).")
+        return solve(gamma)
 
     def __repr__(self) -> str:
         args = "".join(f", {k}={v!r}" for k, v in self.kwargs.items())
@@ -121,6 +133,13 @@ def make_jax_env(name: str, **env_kwargs: Any) -> tuple[Any, Any]:
 
         try:
             return make_key_door(**env_kwargs)
+        except TypeError as e:
+            raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
+    if name == "lqr":
+        from qlearn.envs.jax_lqr import make_lqr
+
+        try:
+            return make_lqr(**env_kwargs)
         except TypeError as e:
             raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
     if name == "target-jax":

@@ -33,3 +33,11 @@ def test_train_prints_the_learner_between_the_baselines_and_the_optimum(cli):
 def test_a_bad_parameter_is_one_sentence_and_exit_2(cli):
     r = cli("solve", "american-put", "--env-arg", "strike=0")
     assert r.code == 2 and "strike must be positive" in r.err and "Traceback" not in r.err
+
+
+def test_solve_lqr_prints_the_riccati_gain(cli):
+    r = cli("solve", "lqr", "--json")
+    assert r.code == 0, r.err
+    out = r.json()
+    assert out["gamma"] == 0.99 and out["K"][0] == pytest.approx([2.6527, 2.4228], abs=1e-4)
+    assert out["optimal_value"] == pytest.approx(-2.90917, abs=1e-5)
