@@ -5,7 +5,8 @@ and the tabular learners, at a ladder of budgets, and each field's picture of th
                                       [--budgets 10000,100000,1000000] [--long 10000000]
 
 Every env at its defaults and its own discount (``env.gamma``). The learners: Q-learning, Double
-Q and Sarsa at their defaults (α 0.1, ε 0.1, q_init 0) at ``--budgets``, and Q-learning with the
+Q and Sarsa at their defaults (α 0.1, ε 0.1, q_init 0) at ``--budgets`` (and SlateQ on the slate
+env, ``recommendation``), and Q-learning with the
 per-visit step size α = 1/n(s,a)^0.8 (``alpha="poly:0.8"``, ε 0.1) at ``--budgets`` and
 ``--long``: a constant α leaves a noise floor that no budget removes, a decaying one converges.
 ``--seeds`` seeds in one program, ``steps`` env steps per seed. The value of a run is each
@@ -37,6 +38,7 @@ LEARNERS = {  # label: (algo, hyperparameters, takes the long budget)
     "double-q": ("double-q", {}, False),
     "sarsa": ("sarsa", {}, False),
     "q-learning, α 1/n^0.8": ("q-learning", {"alpha": "poly:0.8"}, True),
+    "slateq": ("slateq", {}, False),  # on slate envs only (those with slate_model())
 }
 
 
@@ -50,6 +52,8 @@ def study(name: str, learners: list[str], seeds: int, budgets: list[int], long: 
            "baselines": baseline_values(env, env.gamma), "learners": {}}
     for label in learners:
         algo, hp, takes_long = LEARNERS[label]
+        if algo == "slateq" and not hasattr(env, "slate_model"):
+            continue
         rows = []
         for steps in budgets + (long if takes_long else []):
             t0 = time.perf_counter()

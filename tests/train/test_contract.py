@@ -27,6 +27,7 @@ CASES = {
     "intra-option-q": ("four-rooms", dict(episodes=10, options="hallway")),
     "maxq-q": ("taxi", dict(episodes=10)),
     "h-q": ("hdqn-chain", dict(episodes=30)),
+    "slateq": ("recommendation", dict(steps=300)),
     "minimax-q": ("rock-paper-scissors", dict(steps=300)),
     "foe-q": ("rock-paper-scissors", dict(steps=300)),
     "friend-q": ("chicken", dict(steps=300)),

@@ -12,6 +12,7 @@ from qlearn.agents.tabular.maxmin_q import MaxminQ, MaxminQConfig
 from qlearn.agents.tabular.maxq_q import MaxQConfig, MaxQQ
 from qlearn.agents.tabular.q_learning import QLearning, QLearningConfig
 from qlearn.agents.tabular.sarsa import Sarsa, SarsaConfig
+from qlearn.agents.tabular.slateq import SlateQ, SlateQConfig
 from qlearn.agents.tabular.smdp_q import SMDPQ, SMDPQConfig
 from qlearn.agents.tabular.ucb_q import UCBQ, UCBQConfig
 from qlearn.agents.tabular.weighted_q import WeightedQ, WeightedQConfig
@@ -48,6 +49,8 @@ register_tabular("intra-option-q", IntraOptionQ, "Intra-option Q-learning (Sutto
 register_tabular("maxq-q", MaxQQ, "MAXQ-Q (Dietterich 2000): completion functions of a task hierarchy (taxi built in).")
 register_tabular("h-q", HQ, "Tabular h-DQN (Kulkarni et al. 2016): a meta-controller picks goals, a controller "
                  "learns to reach them from intrinsic reward.")
+register_tabular("slateq", SlateQ, "SlateQ (Ie et al. 2019): item-wise Q-values of a slate env's documents, slates "
+                 "valued by the user choice model's decomposition.")
 register_tabular("ucb-q", UCBQ, "Q-learning with UCB-Hoeffding bonuses (Jin et al. 2018), episodic, horizon H.")
 
 __all__ = [
@@ -55,5 +58,5 @@ __all__ = [
     "QLearning", "QLearningConfig", "DoubleQ", "DoubleQConfig", "Sarsa", "SarsaConfig",
     "ExpectedSarsa", "ExpectedSarsaConfig", "UCBQ", "UCBQConfig", "SMDPQ", "SMDPQConfig",
     "IntraOptionQ", "IntraOptionQConfig", "MaxQQ", "MaxQConfig", "MaxminQ", "MaxminQConfig", "WeightedQ",
-    "WeightedQConfig", "HQ", "HQConfig",
+    "WeightedQConfig", "HQ", "HQConfig", "SlateQ", "SlateQConfig",
 ]

@@ -10,6 +10,7 @@ from qlearn.envs.applications.execution import OptimalExecution
 from qlearn.envs.applications.intersection import Intersection
 from qlearn.envs.applications.inventory import Inventory
 from qlearn.envs.applications.load_balancing import LoadBalancing
+from qlearn.envs.applications.recommendation import Recommendation
 from qlearn.envs.applications.sepsis import ICUSepsis
 
 APPLICATIONS = {
@@ -23,6 +24,8 @@ APPLICATIONS = {
                          "baselines."),
     "american-put": (AmericanPut, "American put on a Cox-Ross-Rubinstein tree (optimal stopping): V* is the "
                                   "option's price; European and exercise-when-in-money baselines."),
+    "recommendation": (Recommendation, "Slates for a user whose satisfaction follows what they click (RecSim's long-term "
+                                       "satisfaction, finite); myopic and random baselines; SlateQ's env."),
     "icu-sepsis": (ICUSepsis, "ICU-Sepsis (Choudhary, Gupta & Thomas 2024): 716 states, 25 fluid x vasopressor doses, "
                               "reward 1 for survival; random and clinicians' baselines (needs qlearn[apps])."),
     "optimal-execution": (OptimalExecution, "Selling a block against impact and risk (Almgren & Chriss 2001), "
@@ -40,4 +43,4 @@ def register_applications() -> None:
 
 
 __all__ = ["APPLICATIONS", "AmericanPut", "ApplicationEnv", "Battery", "ICUSepsis", "Intersection", "Inventory", "LoadBalancing",
-           "OptimalExecution", "baseline_values", "register_applications"]
+           "OptimalExecution", "Recommendation", "baseline_values", "register_applications"]
