@@ -2,7 +2,8 @@
 with Box actions) and MinAtar games, for the jitted driver,
 ``"chain-jax"``, a tiny chain with an exact Q* (``qlearn.envs.jax_chain``), ``"target-jax"``,
 a one-step continuous-action task with a known optimum (``qlearn.envs.jax_target``), ``"lqr"``,
-the linear-quadratic regulator with its Riccati solution (``qlearn.envs.jax_lqr``), and
+the linear-quadratic regulator with its Riccati solution (``qlearn.envs.jax_lqr``),
+``"american-put-jax"``, the American put under geometric Brownian motion (``qlearn.envs.jax_put``), and
 ``"key-door-jax"``, a sparse-reward grid with landmark goals for ``h-dqn`` (``qlearn.envs.jax_keydoor``).
 
 ``qlearn.make("CartPole-v1")`` returns a :class:`JaxEnv` (built lazily: importing gymnax starts
@@ -34,6 +35,7 @@ JAX_ENV_NAMES = (
     "target-jax",
     "key-door-jax",
     "lqr",
+    "american-put-jax",
 )
 
 
@@ -51,6 +53,8 @@ DESCRIPTIONS = {
     "chain-jax": "a 5-state JAX chain with one-hot observations and an exact Q* (to_mdp()); deep tests.",
     "key-door-jax": "a sparse-reward 9x9 JAX grid (50-step limit): fetch the key (bottom left), then the door (top right) pays 1, "
     "an exit next to the start 0.01; landmark goals for h-dqn, exact MDP (to_mdp()).",
+    "american-put-jax": "the American put of american-put under geometric Brownian motion, observation (time, "
+    "price); rewards discounted to time 0; priced by Longstaff-Schwartz; deep agents.",
     "lqr": "a point mass reaching a target (the linear-quadratic regulator): dims double integrators, Box forces; "
     "ql.solve gives the discounted Riccati solution; continuous-action agents.",
     "target-jax": "one-step JAX task: act a = x on a shown target x, Box actions in [-2, 2]^d (action_dim=d); "
@@ -133,6 +137,13 @@ def make_jax_env(name: str, **env_kwargs: Any) -> tuple[Any, Any]:
 
         try:
             return make_key_door(**env_kwargs)
+        except TypeError as e:
+            raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
+    if name == "american-put-jax":
+        from qlearn.envs.jax_put import make_put
+
+        try:
+            return make_put(**env_kwargs)
         except TypeError as e:
             raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
     if name == "lqr":

@@ -81,8 +81,11 @@ class DeepTrainer(TrainerBase):
             hyperparameters.pop("n_timesteps", None)
         self._check_budget("deep algorithms (env steps per seed)", steps, seeds, seed, chunk_steps, DEFAULT_CHUNK_STEPS, callback)
         self.algo = algo
-        self.config = make_config(algo, hyperparameters)
         self.env = resolve_env(env)
+        own = getattr(self.env.jax_env, "gamma", None)  # an env with its own discount (lqr, american-put-jax)
+        if "gamma" not in hyperparameters and isinstance(own, float):
+            hyperparameters = {**hyperparameters, "gamma": own}
+        self.config = make_config(algo, hyperparameters)
         self.num_envs = self.config.num_envs
         # Equal chunks, so one compiled program serves the whole run: the run is rounded up to
         # a whole number of chunks (by less than one vector step per chunk).
