@@ -62,6 +62,15 @@ DESCRIPTIONS = {
 }
 
 
+_OWN_ENVS = {  # name -> "module:function(**kwargs) -> (env, params)"
+    "chain-jax": "qlearn.envs.jax_chain:make_chain",
+    "key-door-jax": "qlearn.envs.jax_keydoor:make_key_door",
+    "target-jax": "qlearn.envs.jax_target:make_target",
+    "lqr": "qlearn.envs.jax_lqr:make_lqr",
+    "american-put-jax": "qlearn.envs.jax_put:make_put",
+}
+
+
 class JaxEnv:
     """A JAX environment by name, for the deep agents' jitted driver (``qlearn.make(name)``).
 
@@ -125,39 +134,13 @@ def make_jax_env(name: str, **env_kwargs: Any) -> tuple[Any, Any]:
             raise QLearnError(f"env '{name}' is a finite env, for the tabular algorithms (q-learning, h-q, ...), not a "
                               f"JAX env; deep algorithms take one of {', '.join(JAX_ENV_NAMES)}.")
         raise unknown_name("JAX env", name, JAX_ENV_NAMES)
-    if name == "chain-jax":
-        from qlearn.envs.jax_chain import make_chain
+    ours = _OWN_ENVS.get(name)
+    if ours is not None:  # qlearn's own JAX envs: "module:function" returning (env, params)
+        module, function = ours.split(":")
+        import importlib
 
         try:
-            return make_chain(**env_kwargs)
-        except TypeError as e:
-            raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
-    if name == "key-door-jax":
-        from qlearn.envs.jax_keydoor import make_key_door
-
-        try:
-            return make_key_door(**env_kwargs)
-        except TypeError as e:
-            raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
-    if name == "american-put-jax":
-        from qlearn.envs.jax_put import make_put
-
-        try:
-            return make_put(**env_kwargs)
-        except TypeError as e:
-            raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
-    if name == "lqr":
-        from qlearn.envs.jax_lqr import make_lqr
-
-        try:
-            return make_lqr(**env_kwargs)
-        except TypeError as e:
-            raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
-    if name == "target-jax":
-        from qlearn.envs.jax_target import make_target
-
-        try:
-            return make_target(**env_kwargs)
+            return getattr(importlib.import_module(module), function)(**env_kwargs)
         except TypeError as e:
             raise QLearnError(f"env '{name}' does not take these arguments: {e}.") from None
     import gymnax

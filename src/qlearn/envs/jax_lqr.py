@@ -16,7 +16,6 @@ a corner), inside ``action_bound`` 5, so the bound does not bind where the agent
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import jax
@@ -24,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from qlearn.envs.jax_target import Box
 from qlearn.errors import QLearnError, check_range
 
 
@@ -35,14 +35,6 @@ class LQRState(NamedTuple):
 @struct.dataclass
 class LQRParams:
     max_steps_in_episode: int = struct.field(pytree_node=False, default=200)
-
-
-@dataclass(frozen=True)
-class Box:
-    low: float
-    high: float
-    shape: tuple[int, ...]
-    dtype: Any = "float32"
 
 
 class LQRJax:

@@ -13,7 +13,6 @@ option's). The defaults are ``american-put``'s (Longstaff & Schwartz 2001, Table
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import jax
@@ -21,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from qlearn.envs.jax_target import Box
 from qlearn.errors import QLearnError, check_range
 
 HOLD, EXERCISE = 0, 1
@@ -34,19 +34,6 @@ class PutState(NamedTuple):
 @struct.dataclass
 class PutParams:
     max_steps_in_episode: int = struct.field(pytree_node=False, default=51)
-
-
-@dataclass(frozen=True)
-class Box:
-    low: float
-    high: float
-    shape: tuple[int, ...]
-    dtype: Any = "float32"
-
-
-@dataclass(frozen=True)
-class Discrete:
-    n: int
 
 
 class AmericanPutJax:
@@ -72,7 +59,7 @@ class AmericanPutJax:
     def default_params(self) -> PutParams:
         return PutParams(max_steps_in_episode=self.steps + 1)
 
-    def action_space(self, params: PutParams | None = None) -> Discrete:
+    def action_space(self, params: PutParams | None = None) -> Any:
         from gymnax.environments import spaces
 
         return spaces.Discrete(2)
