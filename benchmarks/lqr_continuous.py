@@ -4,7 +4,8 @@ policy's return against V*.
 
     python benchmarks/lqr_continuous.py [--algos naf,ddpg,td3] [--steps 30000] [--seeds 2] [--dims 1]
 
-Each algorithm at its defaults on ``lqr`` (γ 0.99, 200-step episodes from rest at a position in
+Each algorithm at its defaults on ``lqr`` (and, where that diverges, at a tenth of its learning
+rate) (γ 0.99, 200-step episodes from rest at a position in
 [−1, 1]^dims), ``--seeds`` seeds. The action error is the RMS over a grid of start-region
 states (positions in [−1, 1], velocities in [−1, 1]) of |μ(x) + Kx|, reported beside the RMS of
 |Kx| itself (the error of the policy that does nothing). The return is the mean undiscounted
@@ -66,21 +67,28 @@ def main() -> None:
     print(f"K = {np.round(sol.K, 4).tolist()}; optimal return {out['optimal_return']:.2f}, "
           f"zero policy {out['zero_return']:.2f}; RMS |Kx| over the grid {out['rms_kx']:.3f}", flush=True)
     for algo in args.algos.split(","):
-        t0 = time.perf_counter()
-        run = ql.train(handle, algo=algo, steps=args.steps, seeds=args.seeds, seed=0)
-        seconds = time.perf_counter() - t0
-        rows = []
-        for k in range(args.seeds):
-            mu = np.asarray(run.predict(xs, seed_index=k), np.float64).reshape(len(xs), args.dims)
-            err = float(np.sqrt(np.mean(np.sum((mu - target) ** 2, 1))))
-            rows.append({"action_rms_error": err})
-        returns = np.asarray(run.evaluate(episodes=20), float)
-        for k, r in enumerate(returns):
-            rows[k]["return"] = float(r)
-        out["algos"][algo] = {"seconds": seconds, "seeds": rows}
-        print(f"  {algo}: action RMS error {np.mean([r['action_rms_error'] for r in rows]):.3f} "
-              f"(per seed {[round(r['action_rms_error'], 3) for r in rows]}), return {returns.mean():.2f} "
-              f"[{seconds:.0f} s]", flush=True)
+        for hp in ({}, {"learning_rate": 1e-4}):  # the defaults; a tenth of DDPG/TD3/NAF's 1e-3 if they diverge
+            label = algo if not hp else f"{algo}, learning_rate 1e-4"
+            t0 = time.perf_counter()
+            try:
+                run = ql.train(handle, algo=algo, steps=args.steps, seeds=args.seeds, seed=0, **hp)
+            except ql.QLearnError as e:  # a diverged run is a result: recorded, then the lower rate is tried
+                out["algos"][label] = {"seconds": time.perf_counter() - t0, "diverged": str(e)}
+                print(f"  {label}: {e}", flush=True)
+                continue
+            seconds = time.perf_counter() - t0
+            rows = []
+            for k in range(args.seeds):
+                mu = np.asarray(run.predict(xs, seed_index=k), np.float64).reshape(len(xs), args.dims)
+                rows.append({"action_rms_error": float(np.sqrt(np.mean(np.sum((mu - target) ** 2, 1))))})
+            returns = np.asarray(run.evaluate(episodes=20), float)
+            for k, r in enumerate(returns):
+                rows[k]["return"] = float(r)
+            out["algos"][label] = {"seconds": seconds, "seeds": rows}
+            print(f"  {label}: action RMS error {np.mean([r['action_rms_error'] for r in rows]):.3f} "
+                  f"(per seed {[round(r['action_rms_error'], 3) for r in rows]}), return {returns.mean():.2f} "
+                  f"[{seconds:.0f} s]", flush=True)
+            break
     path = Path(args.out)
     path.mkdir(parents=True, exist_ok=True)
     (path / "lqr_continuous.json").write_text(json.dumps(out, indent=1))
@@ -91,6 +99,9 @@ def main() -> None:
              f"{out['zero_return']:.2f}. RMS |Kx| over the grid (the zero policy's action error): {out['rms_kx']:.3f}.", "",
              "| algorithm | action RMS error per seed | mean return (20 greedy episodes) | seconds |", "|---|---|---|---|"]
     for algo, r in out["algos"].items():
+        if "diverged" in r:
+            lines.append(f"| {algo} | diverged ({r['diverged'].split(':')[0]}) | — | {r['seconds']:.0f} |")
+            continue
         errors = ", ".join(f"{s['action_rms_error']:.3f}" for s in r["seeds"])
         mean_return = np.mean([s["return"] for s in r["seeds"]])
         lines.append(f"| {algo} | {errors} | {mean_return:.2f} | {r['seconds']:.0f} |")

@@ -146,8 +146,17 @@ def test_all_options_together():
 
 
 def test_divergence_stops_with_the_step():
-    with pytest.raises(QLearnError, match=r"diverged between env steps \d+ and \d+"):
+    with pytest.raises(QLearnError, match=r"diverged between env steps \d+ and \d+.*lower learning_rate or set "
+                                          r"max_grad_norm\."):
         train_deep("CartPole-v1", "dqn", steps=400, chunk_steps=200, learning_rate=1e30, max_grad_norm=0.0, **{**TINY, "learning_starts": 16})
+
+
+@pytest.mark.heavy
+def test_divergence_advice_names_only_what_the_algorithm_has():
+    """NAF has no max_grad_norm: its divergence sentence does not tell the user to set one."""
+    with pytest.raises(QLearnError, match=r"infinite \(seed index 0\); lower learning_rate\.$"):
+        train_deep("target-jax", "naf", steps=400, chunk_steps=200, learning_rate=1e30, net_arch=(8,), batch_size=16,
+                   buffer_size=200, learning_starts=16)
 
 
 def test_truncation_bootstraps_and_final_obs_is_stored():

@@ -194,10 +194,10 @@ class DeepTrainer(TrainerBase):
         new carry and its summary (host arrays, leading seed axis); returns its metrics."""
         if not bool(np.all(summary["finite"])):
             bad = [i for i in range(self.seeds) if not summary["finite"][i]]
+            remedy = "lower learning_rate" + (" or set max_grad_norm" if hasattr(self.config, "max_grad_norm") else "")
             raise QLearnError(
                 f"training diverged between env steps {self.step} and {(self.vec_step + length) * self.num_envs}: "
-                f"the loss or the network weights became NaN or infinite (seed index {bad[0]}); "
-                "lower learning_rate or set max_grad_norm."
+                f"the loss or the network weights became NaN or infinite (seed index {bad[0]}); {remedy}."
             )
         self.carry = carry
         self.vec_step += length
