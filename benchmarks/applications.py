@@ -132,6 +132,26 @@ def draw(result: dict, path: Path) -> None:
             ax_.imshow(grid.T, origin="lower", cmap="coolwarm", vmin=0, vmax=1)
             ax_.set(xlabel="queue 1 (green)", ylabel="queue 2 (red)", title=lab)
         fig.suptitle("intersection: keep (blue) or switch (red), approach 1 green, min green over")
+    elif name == "recommendation":
+        users = [env.index(b, env.num_docs) for b in range(len(env.npe))]  # no click yet, each npe point
+        for policy, lab, style in ((optimal, "optimal", "-o"), (base["myopic"], "myopic", "--s"), (learned, label, ":^")):
+            ax.plot(env.npe, [env.clickbait[list(env.slates[int(np.asarray(policy)[u])])].mean() for u in users],
+                    style, label=lab, ms=4)
+        ax.set(xlabel="user's net positive exposure", ylabel="mean clickbaitiness of the slate shown",
+               title="recommendation: clickbait shown against the user's satisfaction")
+    elif name == "icu-sepsis":
+        sofa = env.sofa_scores[:713]
+        levels = np.unique(np.round(sofa))
+        expert = env.baselines()["expert"]
+        for policy, lab, style in ((optimal, "optimal", "-o"), (learned, label, ":s")):
+            acts = np.asarray(policy)[:713]
+            ax.plot(levels, [np.mean(acts[np.round(sofa) == v] // 5) for v in levels], style, label=f"{lab}: a // 5")
+            ax.plot(levels, [np.mean(acts[np.round(sofa) == v] % 5) for v in levels], style, alpha=0.5,
+                    label=f"{lab}: a % 5")
+        ax.plot(levels, [np.mean((expert[:713] @ (np.arange(25) // 5))[np.round(sofa) == v]) for v in levels], "--",
+                color="0.4", label="clinicians: a // 5")
+        ax.set(xlabel="SOFA score (severity)", ylabel="mean dose level (0-4)",
+               title="icu-sepsis: the two doses (a // 5, a % 5) by severity")
     elif name == "battery":
         ax2 = ax.twinx()
         ax2.plot(env.prices, color="0.6", lw=1, label="price")
@@ -170,7 +190,13 @@ def main() -> None:
     p.add_argument("--budgets", default="10000,100000,1000000")
     p.add_argument("--long", default="10000000", help="further budgets for the decaying-α Q-learning ('' for none)")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
+    p.add_argument("--draw-only", action="store_true", help="redraw the pictures from the results file, train nothing")
     args = p.parse_args()
+    if args.draw_only:
+        for result in json.loads((Path(args.out) / "applications.json").read_text())["results"]:
+            if result["env"] in args.envs.split(","):
+                draw(result, ROOT / "docs" / "img" / "applications" / f"{result['env']}.png")
+        return
     budgets = [int(b) for b in args.budgets.split(",")]
     long = [int(b) for b in args.long.split(",") if b]
     out = Path(args.out)

@@ -3,8 +3,9 @@ benchmark MDP built from MIMIC-III records), loaded from the ``icu-sepsis`` pack
 dynamics (``pip install "qlearn[apps]"``).
 
 716 states: 713 clusters of a patient's physiology, then death (713), survival (714) and an
-absorbing end state (715), all three terminal; 25 actions: IV fluid dose × vasopressor dose, five
-levels each (action = 5·fluid + vasopressor, the package's order). The reward is 1 on reaching
+absorbing end state (715), all three terminal; 25 actions: the IV fluid and vasopressor doses,
+five levels each, flattened as the package flattens its two action dimensions, action
+a = (a // 5, a % 5) (the package does not say which dimension is which drug). The reward is 1 on reaching
 survival, else 0, and γ = 1, so a policy's value is its probability of survival. The package
 marks some actions inadmissible in some states and by default (its ``mean`` strategy) lets
 them act with the dynamics it ships for them; so does this env: every action is allowed.
@@ -46,7 +47,7 @@ def sepsis_assets() -> Path:
 class ICUSepsis(ApplicationEnv):
     """ICU-Sepsis (the module docstring has the model)."""
 
-    action_names = tuple(f"fluid {f} vaso {v}" for f in range(5) for v in range(5))
+    action_names = tuple(f"doses ({a // 5},{a % 5})" for a in range(25))
 
     def __init__(self, time_limit: int | None = None):
         if time_limit is not None:
