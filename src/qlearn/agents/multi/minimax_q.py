@@ -4,7 +4,9 @@ Q(s, a, o) ← (1 − α) Q(s, a, o) + α [r + γ V(s')], then in s the matrix g
 exactly: V(s) = max_π min_o Σ_a π(a) Q(s, a, o), with π(s) the maximin strategy (and the minimax
 strategy of the other player). Both players' policies come from the same table: with
 ``opponent="self"`` agent 1 is a minimax-Q learner too (on the negated reward its table is
-exactly −Qᵀ, so one table holds both); with ``opponent="random"`` it plays uniformly (Littman's
+exactly −Qᵀ, so one table holds both — when both start at 0: ``q_init`` q makes agent 1's table
+start at −q, optimistic for one player and pessimistic for the other, unlike two learners both
+started at q, which is ``foe-q``; docs/algorithms/minimax-q.md); with ``opponent="random"`` it plays uniformly (Littman's
 MR). Each agent acts with its strategy, mixed with uniform by ε. The matrix game is solved inside
 the jitted update by the simplex method (``qlearn.core.zero_sum``).
 """
