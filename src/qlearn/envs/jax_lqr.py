@@ -6,7 +6,11 @@ action a force u ∈ [−``action_bound``, ``action_bound``]^dims, and each step
 p' = p + dt·v + ½dt²·u, v' = v + dt·u exactly (A, B below). The reward is minus the cost
 ``q_pos``·|p|² + ``q_vel``·|v|² + ``r``·|u|² of the state and action; γ 0.99. Episodes start at
 rest at a position drawn uniformly from [−1, 1]^dims and are truncated (they bootstrap) after
-``max_steps`` (200) steps, so the infinite-horizon discounted problem is the one learned.
+``max_steps`` (200) steps, so the infinite-horizon discounted problem is the one learned. A wall
+at |p| = ``wall`` (10) stops the mass (its velocity along that axis becomes 0): the optimal
+policy from the start region never comes near it (its positions stay within [−1, 1]), so the
+Riccati solution is the optimum there, and the wall keeps an untrained agent's episodes bounded
+(without it NAF's first episodes push the mass to costs of 10⁶ and its training diverges).
 
 ``ql.solve(env)`` returns the discounted Riccati solution (``qlearn.planning.lqr``): the gain K
 (u* = −Kx), the quadratic V*(x) = −x'Px, and NAF's form of Q*. At the defaults the optimal
@@ -41,7 +45,7 @@ class LQRJax:
     """See the module docstring."""
 
     def __init__(self, dims: int = 1, dt: float = 0.1, q_pos: float = 1.0, q_vel: float = 0.1, r: float = 0.1,
-                 action_bound: float = 5.0, gamma: float = 0.99, max_steps: int = 200) -> None:
+                 action_bound: float = 5.0, gamma: float = 0.99, max_steps: int = 200, wall: float = 10.0) -> None:
         self.dims = int(check_range("dims", dims, 1, 2, integer=True))
         self.dt = float(check_range("dt", dt, 0.0, 1.0, low_open=True))
         self.q_pos, self.q_vel = float(check_range("q_pos", q_pos, 0.0)), float(check_range("q_vel", q_vel, 0.0))
@@ -49,6 +53,7 @@ class LQRJax:
         self.action_bound = float(check_range("action_bound", action_bound, 0.0, None, low_open=True))
         self.gamma = float(check_range("gamma", gamma, 0.0, 1.0, low_open=True))
         self.max_steps = int(check_range("max_steps", max_steps, 1, None, integer=True))
+        self.wall = float(check_range("wall", wall, 1.0, None))
         if self.q_pos == 0.0:
             raise QLearnError("q_pos must be positive (with no cost on the position there is no target to reach).")
         d, dt = self.dims, self.dt
@@ -95,6 +100,9 @@ class LQRJax:
         x = state.x
         reward = -(x @ Q @ x + u @ R @ u)
         nxt = A @ x + B @ u
+        d = self.dims  # a wall at |p| = wall stops the mass (the optimal policy never goes near it)
+        hit = jnp.abs(nxt[:d]) > self.wall
+        nxt = jnp.concatenate([jnp.clip(nxt[:d], -self.wall, self.wall), jnp.where(hit, 0.0, nxt[d:])])
         t = state.t + 1
         truncated = t >= params.max_steps_in_episode
         obs0, reset_state = self.reset(key, params)

@@ -64,3 +64,19 @@ def test_the_jax_env_rolled_out_under_minus_k_x_returns_v_star():
 def test_bad_parameters_get_one_sentence(kwargs, words):
     with pytest.raises(QLearnError, match=words):
         LQRJax(**kwargs)
+
+
+def test_the_wall_stops_the_mass_and_lies_beyond_the_optimal_paths():
+    env = LQRJax(wall=2.0)
+    from qlearn.envs.jax_lqr import LQRState
+
+    state = LQRState(jnp.asarray([1.95, 3.0], jnp.float32), jnp.zeros((), jnp.int32))
+    obs, *_ = env.step(jax.random.PRNGKey(0), state, jnp.asarray([5.0]))
+    np.testing.assert_allclose(np.asarray(obs), [2.0, 0.0])  # stopped at the wall
+    sol, x, reached = LQRJax().exact_solution(), None, 0.0
+    for p0 in np.linspace(-1, 1, 21):  # the optimal paths from the start region never leave [-1, 1]
+        x = np.array([p0, 0.0])
+        for _ in range(300):
+            x = env.A @ x + env.B @ sol.action(x)
+            reached = max(reached, abs(x[0]))
+    assert reached <= 1.0
