@@ -37,14 +37,13 @@ def cmd_solve(argv: list[str]) -> int:
     env, env_name = build_env(args)
     from qlearn.planning import discount_of
 
-    if is_finite(env) or not hasattr(env, "exact_solution"):
-        args.gamma = discount_of(env, args.gamma)
+    if not is_finite(env) and hasattr(env, "exact_solution"):  # lqr: the Riccati solution, at its own γ
+        return _solve_lqr(env, env_name, args, out)
+    args.gamma = discount_of(env, args.gamma)
     if hasattr(env, "to_game"):
         from qlearn.cli.solve_game import solve_game
 
         return solve_game(env, env_name, args.gamma, out)
-    if not is_finite(env) and hasattr(env, "exact_solution"):  # lqr: the Riccati solution
-        return _solve_lqr(env, env_name, args, out)
     if not is_finite(env):
         raise QLearnError(f"'{env_name}' is not a finite environment, so it has no exact solution here.")
     mdp = env.to_mdp()

@@ -28,7 +28,7 @@ import numpy as np
 from flax import struct
 
 from qlearn.envs.jax_target import Box
-from qlearn.errors import QLearnError, check_range
+from qlearn.errors import check_range
 
 
 class LQRState(NamedTuple):
@@ -48,14 +48,14 @@ class LQRJax:
                  action_bound: float = 5.0, gamma: float = 0.99, max_steps: int = 200, wall: float = 10.0) -> None:
         self.dims = int(check_range("dims", dims, 1, 2, integer=True))
         self.dt = float(check_range("dt", dt, 0.0, 1.0, low_open=True))
-        self.q_pos, self.q_vel = float(check_range("q_pos", q_pos, 0.0)), float(check_range("q_vel", q_vel, 0.0))
+        # with no cost on the position there is no target to reach
+        self.q_pos = float(check_range("q_pos", q_pos, 0.0, low_open=True))
+        self.q_vel = float(check_range("q_vel", q_vel, 0.0))
         self.r = float(check_range("r", r, 0.0, None, low_open=True))
         self.action_bound = float(check_range("action_bound", action_bound, 0.0, None, low_open=True))
         self.gamma = float(check_range("gamma", gamma, 0.0, 1.0, low_open=True))
         self.max_steps = int(check_range("max_steps", max_steps, 1, None, integer=True))
         self.wall = float(check_range("wall", wall, 1.0, None))
-        if self.q_pos == 0.0:
-            raise QLearnError("q_pos must be positive (with no cost on the position there is no target to reach).")
         d, dt = self.dims, self.dt
         eye = np.eye(d)
         self.A = np.block([[eye, dt * eye], [np.zeros((d, d)), eye]])

@@ -21,7 +21,7 @@ import numpy as np
 from flax import struct
 
 from qlearn.envs.jax_target import Box
-from qlearn.errors import QLearnError, check_range
+from qlearn.errors import check_range
 
 HOLD, EXERCISE = 0, 1
 
@@ -43,10 +43,9 @@ class AmericanPutJax:
 
     def __init__(self, s0: float = 36.0, strike: float = 40.0, rate: float = 0.06, vol: float = 0.2,
                  maturity: float = 1.0, steps: int = 50) -> None:
-        for name, value in (("s0", s0), ("strike", strike), ("vol", vol), ("maturity", maturity)):
-            if not check_range(name, value, 0.0) > 0:
-                raise QLearnError(f"{name} must be positive, got {value!r}.")
-        self.s0, self.strike, self.vol, self.maturity = float(s0), float(strike), float(vol), float(maturity)
+        self.s0, self.strike, self.vol, self.maturity = (
+            float(check_range(name, value, 0.0, low_open=True))
+            for name, value in (("s0", s0), ("strike", strike), ("vol", vol), ("maturity", maturity)))
         self.rate = float(check_range("rate", rate, 0.0, 1.0))
         self.steps = int(check_range("steps", steps, 1, 1000, integer=True))
         self.dt = self.maturity / self.steps

@@ -63,7 +63,7 @@ def test_the_optimal_exercise_boundary_rises_toward_the_strike_at_maturity():
 
 
 @pytest.mark.parametrize("kwargs, words", [
-    (dict(strike=0), "strike must be positive"),
+    (dict(strike=0), r"strike must be a number in \(0\.0, inf\], got 0"),
     (dict(vol=-0.2), "vol"),
     (dict(steps=0), "steps"),
     (dict(rate=0.5, vol=0.01, steps=2), "0 < p < 1"),

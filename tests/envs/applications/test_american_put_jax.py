@@ -56,5 +56,5 @@ def test_exercising_at_once_pays_the_payoff_and_ends():
 
 
 def test_bad_parameters_get_one_sentence():
-    with pytest.raises(QLearnError, match="strike must be positive"):
+    with pytest.raises(QLearnError, match=r"strike must be a number in \(0\.0"):
         AmericanPutJax(strike=0.0)

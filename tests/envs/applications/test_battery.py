@@ -58,7 +58,7 @@ def test_the_periodic_version_is_discounted_and_continues():
 
 @pytest.mark.parametrize("kwargs, words", [
     (dict(prices=[]), "prices must be a non-empty list"),
-    (dict(efficiency=0), "efficiency must be in"),
+    (dict(efficiency=0), r"efficiency must be a number in \(0\.0, 1\.0\]"),
     (dict(efficiency=1.2), "efficiency"),
     (dict(capacity=0), "capacity"),
     (dict(days=0), "days"),

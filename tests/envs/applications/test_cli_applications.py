@@ -32,7 +32,7 @@ def test_train_prints_the_learner_between_the_baselines_and_the_optimum(cli):
 
 def test_a_bad_parameter_is_one_sentence_and_exit_2(cli):
     r = cli("solve", "american-put", "--env-arg", "strike=0")
-    assert r.code == 2 and "strike must be positive" in r.err and "Traceback" not in r.err
+    assert r.code == 2 and "strike must be a number in (0.0, inf]" in r.err and "Traceback" not in r.err
 
 
 def test_solve_lqr_prints_the_riccati_gain(cli):

@@ -50,7 +50,7 @@ def test_kappa_solves_the_discrete_almgren_chriss_equation():
 
 @pytest.mark.parametrize("kwargs, words", [
     (dict(shares=0), "shares"),
-    (dict(horizon=0), "horizon must be positive"),
+    (dict(horizon=0), r"horizon must be a number in \(0\.0"),
     (dict(eta=-0.1), "eta"),
     (dict(eta=0.001, gamma_perm=0.1), "eta must exceed"),
     (dict(risk=-1), "risk"),

@@ -93,7 +93,7 @@ def test_the_optimum_beats_max_pressure_which_beats_fixed_time():
 @pytest.mark.parametrize("kwargs, words", [
     (dict(arrivals=(1.5, 0.2)), r"arrivals\[0\]"),
     (dict(arrivals=(0.1, 0.2, 0.3)), "arrivals must be one probability or two"),
-    (dict(saturation=0.0), "saturation must be positive"),
+    (dict(saturation=0.0), r"saturation\[0\] must be a number in \(0\.0, 1\.0\]"),
     (dict(min_green=0), "min_green"),
     (dict(cap=0), "cap"),
 ])

@@ -70,7 +70,7 @@ def test_with_a_fixed_cost_the_optimum_is_an_s_S_policy_and_base_stock_falls_beh
 
 @pytest.mark.parametrize("kwargs, words", [
     (dict(capacity=0), "capacity"),
-    (dict(demand_mean=0), "demand_mean must be positive"),
+    (dict(demand_mean=0), r"demand_mean must be a number in \(0\.0"),
     (dict(holding=-1), "holding"),
     (dict(shortage=-2.0), "shortage"),
     (dict(gamma=1.5), "gamma"),

@@ -80,9 +80,9 @@ def test_round_robin_on_the_chain_with_its_memory():
 
 @pytest.mark.parametrize("kwargs, words", [
     (dict(arrival=-1.0), "arrival"),
-    (dict(arrival=0), "arrival must be a positive rate"),
+    (dict(arrival=0), r"arrival must be a number in \(0\.0"),
     (dict(service=(1.0,)), "service must be two rates"),
-    (dict(service=(1.0, 0.0)), r"service\[1\] must be a positive rate"),
+    (dict(service=(1.0, 0.0)), r"service\[1\] must be a number in \(0\.0"),
     (dict(buffer=0), "buffer"),
     (dict(gamma=1.2), "gamma"),
 ])

@@ -58,7 +58,7 @@ def test_the_jax_env_rolled_out_under_minus_k_x_returns_v_star():
 @pytest.mark.parametrize("kwargs, words", [
     (dict(dims=3), "dims"),
     (dict(r=0.0), "r"),
-    (dict(q_pos=0.0), "q_pos must be positive"),
+    (dict(q_pos=0.0), r"q_pos must be a number in \(0\.0"),
     (dict(dt=0.0), "dt"),
 ])
 def test_bad_parameters_get_one_sentence(kwargs, words):

@@ -63,8 +63,8 @@ def test_the_optimum_shows_less_clickbait_than_the_myopic_recommender():
 
 @pytest.mark.parametrize("kwargs, words", [
     (dict(slate=7), "slate"),
-    (dict(memory=1.0), "memory must be below 1"),
-    (dict(choc_mean=0), "choc_mean must be positive"),
+    (dict(memory=1.0), r"memory must be a number in \[0\.0, 1\.0\), got 1\.0"),
+    (dict(choc_mean=0), r"choc_mean must be a number in \(0\.0"),
     (dict(bins=1), "bins"),
 ])
 def test_bad_parameters_get_one_sentence(kwargs, words):

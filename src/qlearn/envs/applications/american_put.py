@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qlearn.envs.applications.base import ApplicationEnv, positive
+from qlearn.envs.applications.base import ApplicationEnv
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 
@@ -35,9 +35,11 @@ class AmericanPut(ApplicationEnv):
 
     def __init__(self, s0: float = 36.0, strike: float = 40.0, rate: float = 0.06, vol: float = 0.2,
                  maturity: float = 1.0, steps: int = 50):
-        self.s0, self.strike = positive("s0", s0), positive("strike", strike)
+        self.s0 = float(check_range("s0", s0, 0.0, low_open=True))
+        self.strike = float(check_range("strike", strike, 0.0, low_open=True))
         self.rate = float(check_range("rate", rate, 0.0, 1.0))
-        self.vol, self.maturity = positive("vol", vol, 5.0), positive("maturity", maturity, 100.0)
+        self.vol = float(check_range("vol", vol, 0.0, 5.0, low_open=True))
+        self.maturity = float(check_range("maturity", maturity, 0.0, 100.0, low_open=True))
         self.steps = N = int(check_range("steps", steps, 1, 400, integer=True))
         dt = self.maturity / N
         self.up = float(np.exp(self.vol * np.sqrt(dt)))

@@ -24,7 +24,7 @@ import numpy as np
 
 from qlearn.envs.finite import FiniteEnv
 from qlearn.envs.tabular import TabularMDP
-from qlearn.errors import QLearnError, check_range
+from qlearn.errors import check_range
 
 
 class ApplicationEnv(FiniteEnv):
@@ -54,11 +54,3 @@ def baseline_values(env: Any, gamma: float) -> dict[str, float]:
     values = {name: float(evaluate_policy(mdp, policy, gamma)) for name, policy in baselines().items()}
     memory = getattr(env, "memory_baseline_values", None)
     return {**values, **(memory(gamma) if callable(memory) else {})}
-
-
-def positive(name: str, value: Any, upper: float | None = None, what: str = "positive") -> float:
-    """``value`` as a float in (0, upper], or one sentence naming ``name``."""
-    x = check_range(name, value, 0.0, upper)
-    if x <= 0:
-        raise QLearnError(f"{name} must be {what}, got {value!r}.")
-    return float(x)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qlearn.envs.applications.base import ApplicationEnv, positive
+from qlearn.envs.applications.base import ApplicationEnv
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 
@@ -38,7 +38,7 @@ class Battery(ApplicationEnv):
     def __init__(self, capacity: int = 10, efficiency: float = 0.9, prices=DAY_AHEAD, days: int | None = 1,
                  gamma: float = 0.999, start_charge: int = 0):
         C = int(check_range("capacity", capacity, 1, 1000, integer=True))
-        eff = positive("efficiency", efficiency, 1.0, what="in (0, 1]")
+        eff = float(check_range("efficiency", efficiency, 0.0, 1.0, low_open=True))
         prices = np.asarray(prices, np.float64).reshape(-1) if np.ndim(prices) else np.asarray([prices], np.float64)
         if prices.size == 0 or not np.all(np.isfinite(prices)):
             raise QLearnError(f"prices must be a non-empty list of finite numbers (one per hour), got {prices.tolist()!r}.")

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qlearn.envs.applications.base import ApplicationEnv, positive
+from qlearn.envs.applications.base import ApplicationEnv
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 
@@ -35,7 +35,7 @@ class OptimalExecution(ApplicationEnv):
                  gamma_perm: float = 0.01, sigma: float = 0.3, risk: float = 0.1):
         X = int(check_range("shares", shares, 1, 500, integer=True))
         N = int(check_range("periods", periods, 1, 200, integer=True))
-        T = positive("horizon", horizon)
+        T = float(check_range("horizon", horizon, 0.0, low_open=True))
         eta, gp = check_range("eta", eta, 0.0), check_range("gamma_perm", gamma_perm, 0.0)
         sigma, risk = check_range("sigma", sigma, 0.0), check_range("risk", risk, 0.0)
         tau = T / N

@@ -36,11 +36,11 @@ from qlearn.errors import QLearnError, check_range
 KEEP, SWITCH = 0, 1
 
 
-def _pair(name: str, value) -> tuple[float, float]:
+def _pair(name: str, value, low_open: bool = False) -> tuple[float, float]:
     pair = (value, value) if np.ndim(value) == 0 else tuple(value)
     if len(pair) != 2:
         raise QLearnError(f"{name} must be one probability or two (one per approach), got {value!r}.")
-    return tuple(float(check_range(f"{name}[{i}]", x, 0.0, 1.0)) for i, x in enumerate(pair))
+    return tuple(float(check_range(f"{name}[{i}]", x, 0.0, 1.0, low_open=low_open)) for i, x in enumerate(pair))
 
 
 class Intersection(ApplicationEnv):
@@ -51,9 +51,7 @@ class Intersection(ApplicationEnv):
     def __init__(self, cap: int = 10, arrivals=(0.3, 0.2), saturation=0.9, min_green: int = 3, lost_time: int = 1,
                  spillback_cost: float = 20.0, gamma: float = 0.99):
         C = int(check_range("cap", cap, 1, 40, integer=True))
-        self.arrivals, self.saturation = _pair("arrivals", arrivals), _pair("saturation", saturation)
-        if min(self.saturation) <= 0:
-            raise QLearnError(f"saturation must be positive for both approaches, got {saturation!r}.")
+        self.arrivals, self.saturation = _pair("arrivals", arrivals), _pair("saturation", saturation, low_open=True)
         self.min_green = int(check_range("min_green", min_green, 1, 30, integer=True))
         self.lost_time = int(check_range("lost_time", lost_time, 0, 10, integer=True))
         self.spillback_cost = float(check_range("spillback_cost", spillback_cost, 0.0))

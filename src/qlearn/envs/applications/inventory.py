@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import poisson
 
-from qlearn.envs.applications.base import ApplicationEnv, positive
+from qlearn.envs.applications.base import ApplicationEnv
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 
@@ -44,7 +44,7 @@ class Inventory(ApplicationEnv):
                  fixed_cost: float = 0.0, unit_cost: float = 0.0, backorders: bool = False, gamma: float = 0.99,
                  start: int = 0, time_limit: int | None = None):
         C = int(check_range("capacity", capacity, 1, 200, integer=True))
-        lam = positive("demand_mean", demand_mean)
+        lam = float(check_range("demand_mean", demand_mean, 0.0, low_open=True))
         h, p = check_range("holding", holding, 0.0), check_range("shortage", shortage, 0.0)
         K, c = check_range("fixed_cost", fixed_cost, 0.0), check_range("unit_cost", unit_cost, 0.0)
         if not isinstance(backorders, (bool, np.bool_)):

@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from qlearn.envs.applications.base import ApplicationEnv, positive
+from qlearn.envs.applications.base import ApplicationEnv
 from qlearn.envs.tabular import TabularMDP
 from qlearn.errors import QLearnError, check_range
 
 
 def _rate(name: str, value) -> float:
-    return positive(name, value, what="a positive rate")
+    return float(check_range(name, value, 0.0, low_open=True))
 
 
 class LoadBalancing(ApplicationEnv):
@@ -46,31 +46,13 @@ class LoadBalancing(ApplicationEnv):
         mu = (_rate("service[0]", service[0]), _rate("service[1]", service[1]))
         drop = float(check_range("drop_cost", drop_cost, 0.0))
         self.buffer, self.arrival, self.service, self.drop_cost = B, lam, mu, drop
-        total = lam + mu[0] + mu[1]
         self.n1 = np.repeat(np.arange(B + 1), B + 1)
         self.n2 = np.tile(np.arange(B + 1), B + 1)
         S = (B + 1) ** 2
-
-        def index(a, b):
-            return a * (B + 1) + b
-
         P, R = np.zeros((S, 2, S)), np.zeros((S, 2, S))
         for i in range(S):
-            n = (int(self.n1[i]), int(self.n2[i]))
-            hold = float(n[0] + n[1])
             for a in (0, 1):
-                events = []
-                to = list(n)
-                if to[a] < B:
-                    to[a] += 1
-                    events.append((lam / total, index(*to), hold))
-                else:
-                    events.append((lam / total, i, hold + drop))  # lost
-                for k in (0, 1):
-                    out = list(n)
-                    out[k] = max(out[k] - 1, 0)
-                    events.append((mu[k] / total, index(*out), hold))
-                for prob, j, cost in events:
+                for prob, j, cost, _ in self._events(i, a):
                     R[i, a, j] = (R[i, a, j] * P[i, a, j] - cost * prob) / (P[i, a, j] + prob)
                     P[i, a, j] += prob
         self.state_names = tuple(f"({a},{b})" for a, b in zip(self.n1, self.n2))
@@ -80,6 +62,23 @@ class LoadBalancing(ApplicationEnv):
 
     def index(self, n1: int, n2: int) -> int:
         return int(n1) * (self.buffer + 1) + int(n2)
+
+    def _events(self, i: int, route: int):
+        """The step's events from state ``i`` routing an arrival to ``route``: (probability, next
+        state, cost, an arrival came) — the one model the MDP and round robin's chain are built on."""
+        B, total = self.buffer, self.arrival + sum(self.service)
+        n = [int(self.n1[i]), int(self.n2[i])]
+        hold = float(n[0] + n[1])
+        if n[route] < B:
+            to = list(n)
+            to[route] += 1
+            yield self.arrival / total, self.index(*to), hold, True
+        else:
+            yield self.arrival / total, i, hold + self.drop_cost, True  # lost
+        for k in (0, 1):
+            out = list(n)
+            out[k] = max(out[k] - 1, 0)
+            yield self.service[k] / total, self.index(*out), hold, False
 
     def baselines(self) -> dict[str, np.ndarray]:
         faster = 0 if self.service[0] >= self.service[1] else 1
@@ -94,18 +93,10 @@ class LoadBalancing(ApplicationEnv):
         # (state, k): route to server k; the pointer moves to 1 - k only when an arrival comes
         P = np.zeros((2 * S, 2 * S))
         r = np.zeros(2 * S)
-        lam = self.arrival / (self.arrival + sum(self.service))
         for k in (0, 1):
-            rows = slice(k * S, (k + 1) * S)
-            r[rows] = (mdp.transitions[:, k] * mdp.rewards[:, k]).sum(-1)
-            arrivals = np.zeros((S, S))
-            for i in range(S):  # the arrival event of routing to k
-                n = [int(self.n1[i]), int(self.n2[i])]
-                if n[k] < self.buffer:
-                    n[k] += 1
-                arrivals[i, self.index(*n)] += lam
-            others = mdp.transitions[:, k] - arrivals
-            P[rows, k * S:(k + 1) * S] = others
-            P[rows, (1 - k) * S:(2 - k) * S] = arrivals
+            for i in range(S):
+                for prob, j, cost, arrived in self._events(i, k):
+                    P[k * S + i, ((1 - k) if arrived else k) * S + j] += prob
+                    r[k * S + i] -= prob * cost
         v = np.linalg.solve(np.eye(2 * S) - gamma * P, r)
         return {"round-robin": float(mdp.initial @ v[:S])}

@@ -28,9 +28,9 @@ from itertools import combinations
 
 import numpy as np
 
-from qlearn.envs.applications.base import ApplicationEnv, positive
+from qlearn.envs.applications.base import ApplicationEnv
 from qlearn.envs.tabular import TabularMDP
-from qlearn.errors import QLearnError, check_range
+from qlearn.errors import check_range
 
 
 class Recommendation(ApplicationEnv):
@@ -43,11 +43,10 @@ class Recommendation(ApplicationEnv):
         L = int(check_range("levels", levels, 1, 100, integer=True))
         k = int(check_range("slate", slate, 1, D, integer=True))
         B = int(check_range("bins", bins, 2, 201, integer=True))
-        mem = float(check_range("memory", memory, 0.0, 1.0))
-        if mem >= 1.0:
-            raise QLearnError(f"memory must be below 1 (npe would grow without bound), got {memory!r}.")
+        mem = float(check_range("memory", memory, 0.0, 1.0, high_open=True))  # at 1 npe grows without bound
         sens = float(check_range("sensitivity", sensitivity, 0.0))
-        choc, kale = positive("choc_mean", choc_mean), positive("kale_mean", kale_mean)
+        choc = float(check_range("choc_mean", choc_mean, 0.0, low_open=True))
+        kale = float(check_range("kale_mean", kale_mean, 0.0, low_open=True))
         beta, null = float(check_range("choice_beta", choice_beta, 0.0)), float(check_range("no_click", no_click))
         self.clickbait = (np.arange(D) % L) / max(L - 1, 1)
         self.slates = list(combinations(range(D), k))
